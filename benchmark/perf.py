@@ -12,6 +12,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -86,16 +87,19 @@ def end_to_end_seconds(argv: list[str], cwd: Path) -> float:
 @dataclass(frozen=True)
 class RunnerFigures:
     bare: float
-    """Fastest of the passes that play every episode and compute its metrics in a plain loop."""
+    """Seconds of the bare episodes (play, then metrics) interleaved with the runner's pass."""
+    runner: float
+    """Seconds of ``run_submission`` with 1 worker (records, provenance, fsyncs), the bare
+    episodes played inside it taken out."""
     one_worker: float
-    """Fastest pass of ``run_submission`` with 1 worker (records, provenance, fsyncs)."""
+    """Fastest pass of ``run_submission`` with 1 worker, on its own."""
     two_workers: float
     """Fastest pass with 2 worker processes. Fastest, not median: this machine's speed drifts by
     a fifth within a minute, and the least disturbed pass is the best estimate of each cost."""
 
     @property
     def overhead(self) -> float:
-        return self.one_worker / self.bare - 1.0
+        return self.runner / self.bare - 1.0
 
     @property
     def speedup(self) -> float:
@@ -103,7 +107,13 @@ class RunnerFigures:
 
 
 def runner_figures(submission: Path, dataset: str, repeats: int = 5) -> RunnerFigures:
-    """The runner against a bare loop over the same episodes, all in this (warm) process."""
+    """The runner against a bare loop over the same episodes, all in this (warm) process.
+
+    The overhead compares the two interleaved episode by episode: the runner's progress hook
+    plays the bare episode of the key just recorded, timed apart and subtracted from the run.
+    Both then see the same machine from one millisecond to the next, which separate passes do
+    not (they differ by up to a fifth here, run to run). Median of ``repeats`` passes.
+    """
     import tempfile
 
     from benchmark.dataset import load_dataset
@@ -115,27 +125,36 @@ def runner_figures(submission: Path, dataset: str, repeats: int = 5) -> RunnerFi
     ds = load_dataset(dataset)
     options = default_options(ds)
     keys = ds.episode_keys("test")
-    run_episode(factory, ds.episode(keys[0]))
     bare: list[float] = []
-    one: list[float] = []
-    two: list[float] = []
+    runner: list[float] = []
     with tempfile.TemporaryDirectory() as tmp:
 
-        def timed_run(workers: int, i: int) -> float:
+        def timed_run(workers: int, name: str, hook: Any = None) -> float:
             start = time.perf_counter()
-            run_submission(submission, options, Path(tmp) / f"{workers}-{i}", workers=workers)
+            run_submission(submission, options, Path(tmp) / name, workers=workers, progress=hook)
             return time.perf_counter() - start
 
+        timed_run(1, "warm-up")
         for i in range(repeats):
-            start = time.perf_counter()
-            for key in keys:
-                episode_metrics(run_episode(factory, ds.episode(key)).trajectory, ds.rules)
-            bare.append(time.perf_counter() - start)
-            one.append(timed_run(1, i))
+            inside = 0.0
+
+            def play_bare(done: int, total: int, failed: int) -> None:
+                nonlocal inside
+                start = time.perf_counter()
+                result = run_episode(factory, ds.episode(keys[done - 1]))
+                episode_metrics(result.trajectory, ds.rules)
+                inside += time.perf_counter() - start
+
+            total = timed_run(1, f"paired-{i}", play_bare)
+            bare.append(inside)
+            runner.append(total - inside)
+        one = [timed_run(1, f"1-{i}") for i in range(repeats)]
         # Pools fork this process, which leaves it slower for a while (copy-on-write faults):
         # the pooled runs come after every single-process one.
-        two.extend(timed_run(2, i) for i in range(repeats))
-    return RunnerFigures(min(bare), min(one), min(two))
+        two = [timed_run(2, f"2-{i}") for i in range(repeats)]
+    pairs = sorted(zip(runner, bare, strict=True), key=lambda rb: rb[0] / rb[1])
+    median_runner, median_bare = pairs[len(pairs) // 2]
+    return RunnerFigures(median_bare, median_runner, min(one), min(two))
 
 
 def play_protocol(submission: Path, dataset: str, split: str = "test") -> int:

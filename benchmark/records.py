@@ -69,7 +69,8 @@ class EpisodeLine(_Strict):
         return (self.split, self.map, self.condition, self.start, self.replicate)
 
     def _unsealed_json(self) -> str:
-        return self.model_copy(update={"checksum": ""}).model_dump_json()
+        unsealed = self.model_copy(update={"checksum": ""}) if self.checksum else self
+        return unsealed.model_dump_json()
 
     def compute_checksum(self) -> str:
         return hashlib.sha256(self._unsealed_json().encode()).hexdigest()

@@ -84,7 +84,9 @@ class Trajectory:
             "steps": self.steps,
             "n_robots": self.n_robots,
             "n_explorable": self.n_explorable,
-            "data": base64.b64encode(zlib.compress(raw, 6)).decode("ascii"),
+            # Level 1: a tenth larger than level 6, at half the time, which the runner pays per
+            # episode; any level decodes.
+            "data": base64.b64encode(zlib.compress(raw, 1)).decode("ascii"),
         }
 
     @staticmethod
