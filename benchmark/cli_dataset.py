@@ -136,8 +136,7 @@ def show(
         f"{escape(m.description)}"
     )
     out.print(
-        f"generator {g.name}, seed {g.seed}, {g.shape[0]}x{g.shape[1]}, density "
-        f"[{g.density_range[0]:.2f}, {g.density_range[1]:.2f}); {g.n_train} train, {g.n_test} test"
+        f"generator {escape(g.describe())}, seed {g.seed}; {g.n_train} train, {g.n_test} test"
     )
     r = m.rules
     out.print(

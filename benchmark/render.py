@@ -332,6 +332,25 @@ def save_map_png(grid: np.ndarray, path: Path, title: str | None = None) -> None
         fig.savefig(path, dpi=PNG_DPI, bbox_inches="tight", pad_inches=0.06)
 
 
+def save_map_sheet(
+    grids: Sequence[np.ndarray], path: Path, titles: Sequence[str], columns: int = 5
+) -> None:
+    """Several maps side by side, one small panel each (free white, obstacle black), for docs."""
+    if not grids or len(titles) != len(grids):
+        raise ValueError("one title per map, and at least one map")
+    rows = -(-len(grids) // columns)
+    cols = min(columns, len(grids))
+    with _style():
+        fig = _figure(2.1 * cols, 2.3 * rows)
+        for i, (grid, title) in enumerate(zip(grids, titles, strict=True)):
+            ax = fig.add_subplot(rows, cols, i + 1)
+            ax.imshow(_cell_image(np.asarray(grid), None, _SHADES), interpolation="nearest")
+            ax.set_xticks([])
+            ax.set_yticks([])
+            _title(ax, title, fontsize=8)
+        fig.savefig(path, dpi=PNG_DPI // 2, bbox_inches="tight", pad_inches=0.04)
+
+
 # ------------------------------------------------------------------------------------ episode
 
 

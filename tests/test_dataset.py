@@ -30,7 +30,7 @@ from benchmark.dataset import (
     load_dataset,
     rebuild_and_compare,
 )
-from benchmark.dataset.generate import keep_free, map_stream, schedule_id
+from benchmark.dataset.generate import keep_free, map_stream, record_problems, schedule_id
 from benchmark.geometry import sight_table
 from benchmark.maps import check_map, explorable_mask, from_text, generate_cluttered, to_text
 from benchmark.protocol import (
@@ -114,17 +114,15 @@ def test_every_file_hash_matches(dataset: Dataset) -> None:
 
 
 def test_every_map_is_valid_and_matches_its_metadata(dataset: Dataset) -> None:
-    g = dataset.manifest.generator
-    cells = g.shape[0] * g.shape[1]
-    starts = keep_free(dataset.manifest)
+    m = dataset.manifest
     for split in SPLITS:
         for i in range(dataset.split_size(split)):
             grid, rec = dataset.map(split, i), dataset.record(split, i)
-            assert grid.shape == g.shape and grid.dtype == np.int8
-            check_map(grid, starts)
-            assert g.density_range[0] <= rec.density < g.density_range[1]
-            assert int(grid.sum()) == rec.obstacles == round(rec.density * cells)
+            assert grid.shape == dataset.map_shape(split, i) and grid.dtype == np.int8
+            check_map(grid, keep_free(m, grid.shape))
+            assert int(grid.sum()) == rec.obstacles
             assert int(explorable_mask(grid).sum()) == rec.explorable
+            assert record_problems(m, rec, grid) == []
 
 
 def test_splits_are_disjoint(dataset: Dataset) -> None:

@@ -78,7 +78,7 @@ def test_show_writes_a_png(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> N
 
 def test_show_rejects_mistakes_without_a_traceback() -> None:
     for args, message in [
-        (("show", "usar-v9"), "available: usar-v1"),
+        (("show", "usar-v9"), "available: floorplan-v1, large-v1, usar-v1"),
         (("show", "usar-v1", "--split", "val"), "--split must be one of train, test"),
         (("show", "usar-v1", "--map", "10"), "test has maps 0..9"),
         (("show", "usar-v1", "--png", "x.png"), "--png needs --map"),
@@ -137,4 +137,5 @@ def test_freeze_never_overwrites() -> None:
     assert result.exit_code == 2, result.output
     assert "already exists; a frozen dataset never changes" in result.output
     result = invoke("build", "nope-v1", "--freeze")
-    assert result.exit_code == 2 and "defined: usar-v1" in result.output
+    assert result.exit_code == 2 and "defined: " in result.output
+    assert "usar-v1" in result.output.split("defined: ")[1]

@@ -17,7 +17,7 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -25,21 +25,40 @@ import numpy as np
 from benchmark.dataset.manifest import (
     MANIFEST_NAME,
     SPLITS,
+    ClutteredPart,
     ConditionSpec,
     DatasetError,
     DatasetManifest,
     DatasetSpec,
+    FloorplanGenerator,
+    FloorplanPart,
     GeneratorSpec,
+    ImportedGenerator,
+    LayoutSpec,
+    MapPart,
     MapRecord,
+    MixedGenerator,
     RulesSpec,
+    Split,
     dump_manifest,
+    map_shape,
+    part_of,
     read_manifest,
 )
-from benchmark.maps import explorable_mask, generate_cluttered, to_text
+from benchmark.floorplan import generate_floorplan
+from benchmark.maps import (
+    MapError,
+    check_map,
+    explorable_mask,
+    from_text,
+    generate_cluttered,
+    to_text,
+)
 from benchmark.protocol import (
     PROTOCOL_VERSION,
     START_CORNERS,
     USAR_CONDITIONS,
+    Condition,
     Rules,
     corner_starts,
 )
@@ -71,7 +90,83 @@ USAR_V1 = DatasetSpec(
 )
 """The definition ``datasets/usar-v1`` was frozen from. Once frozen, its manifest is the truth."""
 
-SPECS: dict[str, DatasetSpec] = {USAR_V1.id: USAR_V1}
+IDEAL = Condition("ideal", p_comm=0.0, p_scan=0.0, p_act=0.0)
+"""The original DME-DRL paper's setting: perfect communication, no scan or action failures."""
+
+FLOORPLAN_LAYOUT = LayoutSpec(
+    min_room=4,
+    max_room=12,
+    split_p=0.4,
+    corridor_min=28,
+    corridor_width=3,
+    door_width=2,
+    extra_doors=0.1,
+)
+"""Rooms 4 to 12 cells a side, corridors 3 cells wide, doors 2 cells wide (docs/datasets.md)."""
+
+FLOORPLAN_V1 = DatasetSpec(
+    id="floorplan-v1",
+    version=1,
+    protocol=PROTOCOL_VERSION,
+    description=(
+        "40x40 indoor floor plans (rooms, corridors, doors, no clutter); the original DME-DRL "
+        "setting (ideal) and the usar failure conditions"
+    ),
+    generator=FloorplanGenerator(
+        name="floorplan",
+        shape=(40, 40),
+        layout=FLOORPLAN_LAYOUT,
+        n_train=50,
+        n_test=10,
+        seed=20261215,
+    ),
+    rules=RulesSpec.of(Rules(t_max=1000)),
+    conditions=tuple(ConditionSpec.of(c) for c in (IDEAL, *USAR_CONDITIONS)),
+    start_corners=START_CORNERS,
+    replicates=3,
+)
+"""The definition ``datasets/floorplan-v1`` was frozen from."""
+
+LARGE_V1 = DatasetSpec(
+    id="large-v1",
+    version=1,
+    protocol=PROTOCOL_VERSION,
+    description=(
+        "100x100 and 200x200 maps, cluttered and floor plans, few episodes: how methods and "
+        "the simulator scale"
+    ),
+    generator=MixedGenerator(
+        name="mixed",
+        seed=20261216,
+        parts=tuple(
+            part
+            for size in (100, 200)
+            for part in (
+                ClutteredPart(
+                    name="cluttered",
+                    shape=(size, size),
+                    density_range=(0.30, 0.40),
+                    n_train=1,
+                    n_test=1,
+                ),
+                FloorplanPart(
+                    name="floorplan",
+                    shape=(size, size),
+                    layout=FLOORPLAN_LAYOUT.model_copy(update={"max_room": 16}),
+                    n_train=1,
+                    n_test=1,
+                ),
+            )
+        ),
+    ),
+    rules=RulesSpec.of(Rules(t_max=30000)),
+    conditions=tuple(ConditionSpec.of(c) for c in (IDEAL, USAR_CONDITIONS[1])),
+    start_corners=START_CORNERS[:1],
+    replicates=1,
+)
+"""The definition ``datasets/large-v1`` was frozen from."""
+
+SPECS: dict[str, DatasetSpec] = {s.id: s for s in (USAR_V1, FLOORPLAN_V1, LARGE_V1)}
 """Dataset definitions that ``build --freeze`` can create; add the next version here."""
 
 MAX_ATTEMPTS = 100
@@ -86,9 +181,10 @@ def map_path(split: str, index: int) -> str:
     return f"maps/{split}/{index:03d}.txt"
 
 
-def keep_free(spec: DatasetSpec) -> list[tuple[int, int]]:
-    """Every start cell of every start corner of the dataset: these stay free on every map."""
-    h, w = spec.generator.shape
+def keep_free(spec: DatasetSpec, shape: tuple[int, int] | None = None) -> list[tuple[int, int]]:
+    """Every start cell of every start corner of the dataset on a map of ``shape`` (default:
+    the generator's one shape): these stay free on every map."""
+    h, w = spec.generator.shape if shape is None else shape
     return [cell for corner in spec.start_corners for cell in corner_starts(h, w, corner)]
 
 
@@ -138,53 +234,140 @@ def map_stream(seed: int, split: str, index: int, attempt: int = 0) -> np.random
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=key)))
 
 
-def generate_maps(spec: DatasetSpec) -> Iterator[tuple[MapRecord, np.ndarray]]:
-    """Draw every map of every split, each unlike every map drawn before it."""
+def draw_map(part: MapPart, rng: np.random.Generator, keep: list) -> tuple[np.ndarray, float, int]:
+    """One map of ``part``: the grid, its density (drawn, or for floor plans the obstacle share)
+    and the rejected draws."""
+    if isinstance(part, GeneratorSpec):
+        return generate_cluttered(
+            rng, part.shape, part.density_range, keep_free=keep, max_tries=part.max_tries
+        )
+    if isinstance(part, ClutteredPart):
+        return generate_cluttered(
+            rng, part.shape, part.density_range, keep, part.max_tries, fill_enclaves=True
+        )
+    grid, rejected = generate_floorplan(
+        rng, part.shape, part.layout.to_layout(), keep, part.max_tries
+    )
+    return grid, int(grid.sum()) / grid.size, rejected
+
+
+def record_problems(spec: DatasetSpec, record: MapRecord, grid: np.ndarray) -> list[str]:
+    """What is wrong with a map's ``density`` and ``obstacles`` fields, by how it was made."""
     g = spec.generator
-    cells = keep_free(spec)
+    cells = grid.size
+    problems = []
+    part = None if isinstance(g, ImportedGenerator) else part_of(g, record.split, record.index)[0]
+    if isinstance(part, GeneratorSpec | ClutteredPart):
+        low, high = part.density_range
+        if not low <= record.density < high:
+            problems.append(f"field 'density' {record.density} outside [{low}, {high})")
+        drawn = round(record.density * cells)
+        # Clutter of a part has its enclaves filled after the draw: more obstacles, never fewer.
+        if isinstance(part, GeneratorSpec) and record.obstacles != drawn:
+            problems.append(f"field 'obstacles' is not round(density * {cells})")
+        if isinstance(part, ClutteredPart) and record.obstacles < drawn:
+            problems.append(f"field 'obstacles' is below round(density * {cells})")
+    elif record.density != record.obstacles / cells:
+        problems.append(f"field 'density' is not obstacles / {cells}")
+    if int(grid.sum()) != record.obstacles:
+        problems.append(f"{int(grid.sum())} obstacles, field 'obstacles' says {record.obstacles}")
+    return problems
+
+
+def _record(
+    split: Split, index: int, grid: np.ndarray, density: float, rejected: int, attempt: int
+) -> MapRecord:
+    return MapRecord(
+        split=split,
+        index=index,
+        path=map_path(split, index),
+        density=density,
+        obstacles=int(grid.sum()),
+        explorable=int(explorable_mask(grid).sum()),
+        rejected=rejected,
+        attempt=attempt,
+    )
+
+
+def generate_maps(
+    spec: DatasetSpec, maps_from: Path | None = None
+) -> Iterator[tuple[MapRecord, np.ndarray]]:
+    """Draw every map of every split, each unlike every map drawn before it; an imported
+    dataset's maps are read from the dataset folder ``maps_from`` instead and checked again."""
+    g = spec.generator
+    if isinstance(g, ImportedGenerator):
+        yield from _imported_maps(spec, g, maps_from)
+        return
     seen: set[bytes] = set()
     for split in SPLITS:
         for index in range(spec.split_size(split)):
+            part, _ = part_of(g, split, index)
+            cells = keep_free(spec, part.shape)
             for attempt in range(MAX_ATTEMPTS):
                 rng = map_stream(g.seed, split, index, attempt)
-                grid, density, rejected = generate_cluttered(
-                    rng, g.shape, g.density_range, keep_free=cells, max_tries=g.max_tries
-                )
+                grid, density, rejected = draw_map(part, rng, cells)
                 if grid.tobytes() not in seen:
                     break
             else:
                 raise DatasetError(f"{map_path(split, index)}: {MAX_ATTEMPTS} streams, all repeats")
             seen.add(grid.tobytes())
-            record = MapRecord(
-                split=split,
-                index=index,
-                path=map_path(split, index),
-                density=density,
-                obstacles=int(grid.sum()),
-                explorable=int(explorable_mask(grid).sum()),
-                rejected=rejected,
-                attempt=attempt,
-            )
-            yield record, grid
+            yield _record(split, index, grid, density, rejected, attempt), grid
+
+
+def _imported_maps(
+    spec: DatasetSpec, g: ImportedGenerator, root: Path | None
+) -> Iterator[tuple[MapRecord, np.ndarray]]:
+    if root is None:
+        raise DatasetError(
+            f"{spec.id}: an imported dataset's maps are its own source; rebuild it from its folder"
+        )
+    for split in SPLITS:
+        for index in range(spec.split_size(split)):
+            path = root / map_path(split, index)
+            try:
+                grid = from_text(path.read_text(encoding="ascii"))
+                expected = map_shape(g, split, index)
+                if grid.shape != expected:
+                    raise MapError(f"shape {grid.shape}, the generator says {expected}")
+                check_map(grid, keep_free(spec, grid.shape))
+            except (OSError, UnicodeDecodeError, MapError) as exc:
+                raise DatasetError(f"{path}: {exc}") from None
+            yield _record(split, index, grid, int(grid.sum()) / grid.size, 0, 0), grid
 
 
 # ------------------------------------------------------------------------------------- build
 
 
-def build_dataset(spec: DatasetSpec, out_dir: Path, progress: Progress | None = None) -> Path:
+def build_dataset(
+    spec: DatasetSpec,
+    out_dir: Path,
+    progress: Progress | None = None,
+    maps_from: Path | None = None,
+) -> Path:
     """Generate every file of a dataset from ``spec`` into ``out_dir`` and write its manifest.
 
     ``spec`` may be a frozen :class:`DatasetManifest`: only its defining fields are used, so the
     result can be compared with the frozen copy (:func:`diff_trees`). ``out_dir`` must not exist
-    or be empty; nothing is overwritten. Returns ``out_dir``.
+    or be empty; nothing is overwritten. An imported dataset's maps are read from the dataset
+    folder ``maps_from``. Returns ``out_dir``.
     """
+    return write_dataset(spec, out_dir, generate_maps(spec.spec(), maps_from), progress)
+
+
+def write_dataset(
+    spec: DatasetSpec,
+    out_dir: Path,
+    maps: Iterable[tuple[MapRecord, np.ndarray]],
+    progress: Progress | None = None,
+) -> Path:
+    """Write ``maps`` as text files, then the manifest with every hash and schedule digest."""
     spec = spec.spec()
     if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
         raise DatasetError(f"{out_dir}: exists and is not an empty folder; refusing to overwrite")
     out_dir.mkdir(parents=True, exist_ok=True)
     records = []
     files = {}
-    for record, grid in generate_maps(spec):
+    for record, grid in maps:
         path = out_dir / record.path
         path.parent.mkdir(parents=True, exist_ok=True)
         data = to_text(grid).encode()
@@ -249,8 +432,8 @@ def rebuild_and_compare(
     """
     manifest = read_manifest(frozen / MANIFEST_NAME)
     if out_dir is not None:
-        build_dataset(manifest, out_dir, progress)
+        build_dataset(manifest, out_dir, progress, maps_from=frozen)
         return diff_trees(out_dir, frozen)
     with tempfile.TemporaryDirectory(prefix=f"{manifest.id}-rebuild-") as tmp:
-        built = build_dataset(manifest, Path(tmp) / manifest.id, progress)
+        built = build_dataset(manifest, Path(tmp) / manifest.id, progress, maps_from=frozen)
         return diff_trees(built, frozen)

@@ -17,6 +17,7 @@ from benchmark.dataset.generate import (
     Progress,
     episode_keys,
     keep_free,
+    record_problems,
     schedule_digests,
     schedule_id,
 )
@@ -26,6 +27,7 @@ from benchmark.dataset.manifest import (
     DatasetManifest,
     MapRecord,
     UnknownDatasetError,
+    map_shape,
     read_manifest,
 )
 from benchmark.episode import EpisodeSpec
@@ -141,6 +143,11 @@ class Dataset:
         if corner not in corners:
             raise DatasetError(f"{self.id}: unknown start corner {corner!r}; expected {corners}")
         return corners.index(corner)
+
+    def map_shape(self, split: str, index: int) -> tuple[int, int]:
+        """Shape of one map, as the manifest's generator defines it (maps may differ in size)."""
+        self.record(split, index)
+        return map_shape(self.manifest.generator, split, index)
 
     def map(self, split: str, index: int) -> np.ndarray:
         """The int8 grid of one map (read-only, cached); its file's sha256 is checked on load."""
@@ -266,10 +273,6 @@ class Dataset:
         return problems
 
     def _verify_maps(self) -> list[str]:
-        g = self.manifest.generator
-        starts = keep_free(self.manifest)
-        cells = g.shape[0] * g.shape[1]
-        low, high = g.density_range
         problems = []
         first_seen: dict[bytes, str] = {}
         for record in self.manifest.maps:
@@ -282,24 +285,15 @@ class Dataset:
                 problems.append(f"{path}: {exc}")
                 continue
             where = f"{path} (maps entry {record.split}/{record.index})"
-            if grid.shape != g.shape:
-                problems.append(f"{where}: shape {grid.shape}, expected {g.shape}")
+            shape = self.map_shape(record.split, record.index)
+            if grid.shape != shape:
+                problems.append(f"{where}: shape {grid.shape}, expected {shape}")
                 continue
             try:
-                check_map(grid, starts)
+                check_map(grid, keep_free(self.manifest, shape))
             except MapError as exc:
                 problems.append(f"{where}: invalid map: {exc}")
-            if not low <= record.density < high:
-                problems.append(
-                    f"{where}: field 'density' {record.density} outside [{low}, {high})"
-                )
-            if record.obstacles != round(record.density * cells):
-                problems.append(f"{where}: field 'obstacles' is not round(density * {cells})")
-            if int(grid.sum()) != record.obstacles:
-                problems.append(
-                    f"{where}: {int(grid.sum())} obstacles, field 'obstacles' says "
-                    f"{record.obstacles}"
-                )
+            problems += [f"{where}: {p}" for p in record_problems(self.manifest, record, grid)]
             explorable = int(explorable_mask(grid).sum())
             if explorable != record.explorable:
                 problems.append(
