@@ -29,6 +29,7 @@ from benchmark.dataset import (
     load_dataset,
     rebuild_and_compare,
 )
+from benchmark.protocol import START_CORNERS
 
 app = typer.Typer(
     help="List, inspect, verify and rebuild the frozen datasets.",
@@ -263,3 +264,69 @@ def _freeze(name: str, out_dir: Path | None) -> None:
         f"[bold green]FROZEN[/] {escape(name)} in {escape(str(target))}: {len(ds.manifest.files)} "
         f"map files, {len(ds.manifest.schedules)} schedule digests; commit it and never edit it"
     )
+
+
+@app.command("import")
+def import_(
+    src: Annotated[Path, typer.Argument(help="Folder of maps (.png, .npy, .txt; train/ test/).")],
+    name: Annotated[str, typer.Option(help="Dataset id, or a name that becomes <name>-v1.")],
+    out_dir: Annotated[
+        Path | None,
+        typer.Option("--out", help="Write here (default: the datasets folder)."),
+    ] = None,
+    conditions: Annotated[
+        str, typer.Option(help="all (ideal + usar), ideal (no failures) or usar.")
+    ] = "all",
+    corners: Annotated[
+        str, typer.Option(help=f"Comma-separated start corners ({', '.join(START_CORNERS)}).")
+    ] = ",".join(START_CORNERS),
+    replicates: Annotated[int, typer.Option(help="Failure schedules per episode.")] = 3,
+    t_max: Annotated[
+        int | None, typer.Option(help="Last step (default: max(300, 3/4 of the cells)).")
+    ] = None,
+    seed: Annotated[int | None, typer.Option(help="Dataset seed (default: from the id).")] = None,
+    repair: Annotated[
+        bool, typer.Option(help="Clear start cells and fill walled-off cells, not refuse.")
+    ] = False,
+) -> None:
+    """Freeze a folder of your own maps as a dataset that every command can use."""
+    from benchmark.dataset.importer import ImportOptions, dataset_id, import_dataset
+    from benchmark.dataset.manifest import ImportedGenerator
+
+    try:
+        id_ = dataset_id(name)
+        target = datasets_root() / id_ if out_dir is None else out_dir
+        if target.exists():
+            raise DatasetError(f"{target} already exists; a frozen dataset never changes")
+        options = ImportOptions(
+            conditions=conditions,
+            start_corners=tuple(c.strip() for c in corners.split(",") if c.strip()),
+            replicates=replicates,
+            t_max=t_max,
+            seed=seed,
+            repair=repair,
+        )
+        with _progress(f"importing {id_}") as progress:
+            import_dataset(src, id_, target, options, progress)
+        ds = load_dataset(target, verify=True)
+    except (DatasetError, ValueError) as exc:
+        lines = str(exc).splitlines()
+        err.print(f"[bold red]error:[/] {escape(lines[0])}")
+        for line in lines[1:]:
+            err.print(f"  {escape(line)}")
+        raise typer.Exit(1) from None
+    m = ds.manifest
+    g = m.generator
+    assert isinstance(g, ImportedGenerator)
+    repaired = [e.source for e in (*g.train, *g.test) if e.repaired]
+    out.print(
+        f"[bold green]IMPORTED[/] {escape(m.id)} in {escape(str(target))}: "
+        f"{ds.split_size('train')} train + {ds.split_size('test')} test maps, "
+        f"{ds.n_episodes('test')} test episodes"
+        + (f"; repaired: {escape(', '.join(repaired))}" if repaired else "")
+    )
+    if target.resolve().parent != datasets_root():
+        out.print(
+            f"to use it by id with run, verify and score: MRE_BENCH_DATASETS={target.parent} "
+            f"(datasets are found by id in one folder)"
+        )

@@ -274,7 +274,7 @@ def record_problems(spec: DatasetSpec, record: MapRecord, grid: np.ndarray) -> l
     return problems
 
 
-def _record(
+def map_record(
     split: Split, index: int, grid: np.ndarray, density: float, rejected: int, attempt: int
 ) -> MapRecord:
     return MapRecord(
@@ -311,7 +311,7 @@ def generate_maps(
             else:
                 raise DatasetError(f"{map_path(split, index)}: {MAX_ATTEMPTS} streams, all repeats")
             seen.add(grid.tobytes())
-            yield _record(split, index, grid, density, rejected, attempt), grid
+            yield map_record(split, index, grid, density, rejected, attempt), grid
 
 
 def _imported_maps(
@@ -332,7 +332,7 @@ def _imported_maps(
                 check_map(grid, keep_free(spec, grid.shape))
             except (OSError, UnicodeDecodeError, MapError) as exc:
                 raise DatasetError(f"{path}: {exc}") from None
-            yield _record(split, index, grid, int(grid.sum()) / grid.size, 0, 0), grid
+            yield map_record(split, index, grid, int(grid.sum()) / grid.size, 0, 0), grid
 
 
 # ------------------------------------------------------------------------------------- build

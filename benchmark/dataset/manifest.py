@@ -29,7 +29,7 @@ SPLITS: tuple[Split, ...] = ("train", "test")
 """Splits in build order: every split's maps are drawn after the maps of the splits before it."""
 
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
-_DATASET_ID = re.compile(r"^[a-z0-9][a-z0-9-]*-v([0-9]+)$")
+DATASET_ID = re.compile(r"^[a-z0-9][a-z0-9-]*-v([0-9]+)$")
 
 assert set(SPLITS) == set(SPLIT_CODES), "every split needs a code in benchmark.schedule"
 
@@ -420,7 +420,7 @@ class DatasetSpec(_Model):
 
     @model_validator(mode="after")
     def _id_matches_version(self) -> DatasetSpec:
-        m = _DATASET_ID.match(self.id)
+        m = DATASET_ID.match(self.id)
         if m is None:
             raise ValueError(f"id {self.id!r} is not of the form <name>-v<version>")
         if int(m.group(1)) != self.version:
