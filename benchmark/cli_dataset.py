@@ -330,3 +330,87 @@ def import_(
             f"to use it by id with run, verify and score: MRE_BENCH_DATASETS={target.parent} "
             f"(datasets are found by id in one folder)"
         )
+
+
+@app.command()
+def speed(
+    names: Annotated[
+        list[str] | None, typer.Argument(help="Dataset ids (default: every dataset found).")
+    ] = None,
+    protocol: Annotated[
+        str | None,
+        typer.Option(
+            help="Also time the full test protocol of these baselines (comma-separated names, "
+            "or 'all'), one process each pass."
+        ),
+    ] = None,
+    every: Annotated[int, typer.Option(min=1, help="Time every N-th test episode only.")] = 1,
+) -> None:
+    """Team-steps per second of Nearest Frontier on each track, by map size; full protocols."""
+    from benchmark import PACKAGE_ROOT
+    from benchmark.perf_tracks import protocol_time, track_rates
+    from benchmark.submission import SubmissionError, load_submission
+
+    baselines = PACKAGE_ROOT / "baselines"
+    try:
+        datasets = [load_dataset(n) for n in (names or list_datasets())]
+        nf = load_submission(baselines / "nearest_frontier").factory
+        chosen = [] if protocol is None else (
+            sorted(p.parent.name for p in baselines.glob("*/submission.toml"))
+            if protocol == "all" else [n.strip() for n in protocol.split(",") if n.strip()]
+        )  # fmt: skip
+        for n in chosen:
+            if not (baselines / n).is_dir():
+                raise SubmissionError(f"--protocol: no baseline {n!r} in {baselines}")
+    except (DatasetError, SubmissionError) as exc:
+        raise _fail(str(exc), 1) from None
+    table = Table(title="nearest frontier per track (single process, median of 3 passes)")
+    for column in ("track and map size", "episodes", "team-steps", "seconds", "team-steps/s"):
+        table.add_column(column, justify="left" if column.startswith("track") else "right")
+    for ds in datasets:
+        for rate in track_rates(ds, nf, "nearest frontier", every=every):
+            table.add_row(rate.label, str(rate.episodes), str(rate.team_steps),
+                          f"{rate.seconds:.2f}", f"{rate.per_second:,.0f}")  # fmt: skip
+    out.print(table)
+    if not chosen:
+        return
+    times = Table(title="full test protocol, one pass in one process")
+    for column in ("baseline", "track", "episodes", "team-steps", "seconds", "team-steps/s"):
+        times.add_column(column, justify="left" if column in ("baseline", "track") else "right")
+    for ds in datasets:
+        for n in chosen:
+            try:
+                t = protocol_time(baselines / n, ds)
+            except SubmissionError as exc:
+                err.print(f"[bold red]skipped[/] {escape(n)}: {escape(str(exc))}")
+                continue
+            times.add_row(t.submission, t.dataset, str(t.episodes), str(t.team_steps),
+                          f"{t.seconds:.1f}", f"{t.team_steps / t.seconds:,.0f}")  # fmt: skip
+    out.print(times)
+
+
+@app.command()
+def sheet(
+    name: NameArg,
+    png: Annotated[Path, typer.Option(help="PNG file to write.")],
+    split: Annotated[str, typer.Option(help="train or test.")] = "test",
+    count: Annotated[int, typer.Option(min=1, help="Maps to draw, from index 0.")] = 10,
+    columns: Annotated[int, typer.Option(min=1, help="Maps per row.")] = 5,
+) -> None:
+    """A sheet of a split's maps side by side (the figures of docs/datasets.md)."""
+    from benchmark.render import save_map_sheet
+
+    ds = _load(name)
+    if split not in SPLITS:
+        raise _fail(f"--split must be one of {', '.join(SPLITS)}, not {split!r}")
+    indices = range(min(count, ds.split_size(split)))
+    try:
+        grids = [ds.map(split, i) for i in indices]
+    except DatasetError as exc:
+        raise _fail(str(exc), 1) from None
+    titles = [
+        f"{split} {i}: {g.shape[0]}x{g.shape[1]}, {g.mean():.0%} walls"
+        for i, g in zip(indices, grids, strict=True)
+    ]
+    save_map_sheet(grids, png, titles, columns)
+    out.print(f"wrote {png}")

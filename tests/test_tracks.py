@@ -220,3 +220,37 @@ def test_every_baseline_plays_every_track(folder: Path, dataset: str) -> None:
     assert result.trajectory.steps == 10
     moved = np.abs(np.diff(result.trajectory.positions, axis=0)).sum()
     assert moved > 0, "no robot moved in ten steps"
+
+
+def test_speed_per_track_covers_every_map_size_and_every_episode(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from benchmark.cli import app
+    from benchmark.perf_tracks import protocol_time, specs_by_shape, track_rates
+
+    ds = load_dataset(build_dataset(MIXED, tmp_path / "mixed-v1"))
+    groups = specs_by_shape(ds)
+    assert {shape: len(specs) for shape, specs in groups.items()} == {(9, 7): 8, (14, 16): 4}
+    assert all(s.grid.shape == shape for shape, specs in groups.items() for s in specs)
+    nf = load_submission(PACKAGE_ROOT / "baselines" / "nearest_frontier").factory
+    rates = track_rates(ds, nf, "nf", repeats=1, every=2)
+    assert [(r.label, r.episodes) for r in rates] == [
+        ("nf, mixed-v1 9x7", 4),
+        ("nf, mixed-v1 14x16", 2),
+    ]
+    walk = protocol_time(PACKAGE_ROOT / "baselines" / "random_walk", ds)
+    assert (walk.episodes, walk.team_steps) == (12, 12 * 15)  # never done in 15 steps: T_max each
+
+    runner = CliRunner()
+    root = str(ds.root)
+    result = runner.invoke(app, ["dataset", "speed", root, "--protocol", "random_walk"])
+    assert result.exit_code == 0 and "random_walk" in result.output, result.output
+    result = runner.invoke(app, ["dataset", "speed", root, "--protocol", "nope"])
+    assert result.exit_code == 1 and "no baseline 'nope'" in result.output
+    png = tmp_path / "sheet.png"
+    result = runner.invoke(app, ["dataset", "sheet", root, "--png", str(png), "--count", "9"])
+    assert result.exit_code == 0, result.output
+    from PIL import Image
+
+    with Image.open(png) as image:
+        assert image.width > image.height  # the three test maps in one row
