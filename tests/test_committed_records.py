@@ -24,6 +24,19 @@ def test_every_bundled_baseline_has_a_full_test_record() -> None:
     assert set(baselines) <= recorded, f"no usar-v1 test record for {set(baselines) - recorded}"
 
 
+def test_every_untrained_baseline_has_a_full_floorplan_record() -> None:
+    from benchmark.submission import read_manifest
+
+    # Trained methods bring weights per track (their README says which); the rest run anywhere.
+    untrained = {
+        p.parent.name
+        for p in (PACKAGE_ROOT / "baselines").glob("*/submission.toml")
+        if not read_manifest(p.parent).trained
+    }
+    recorded = {p.parents[1].name for p in RECORDS if p.name == "floorplan-v1-test"}
+    assert untrained <= recorded, f"no floorplan-v1 test record for {untrained - recorded}"
+
+
 @pytest.mark.parametrize("record", RECORDS, ids=[str(p.relative_to(PACKAGE_ROOT)) for p in RECORDS])
 def test_committed_record_verifies(record: Path) -> None:
     verdict = verify_run(record, sample=4, seed=1)

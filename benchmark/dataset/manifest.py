@@ -450,9 +450,11 @@ class MapRecord(_Model):
     path: str
     """File of the map, relative to the dataset folder (``maps/<split>/<index>.txt``)."""
     density: float
-    """Obstacle density drawn for the accepted draw."""
+    """Obstacle density drawn for the accepted draw (clutter), or the obstacle share
+    ``obstacles / cells`` (floor plans, imported maps)."""
     obstacles: int = Field(ge=0)
-    """Obstacle cells, ``round(density * cells)``."""
+    """Obstacle cells: ``round(density * cells)`` for ``usar-cluttered``, at least that for a
+    ``cluttered`` part (walled-in cells filled after the draw)."""
     explorable: int = Field(ge=1)
     """Explorable cells: free cells and obstacle cells 8-adjacent to a free cell."""
     rejected: int = Field(ge=0)
