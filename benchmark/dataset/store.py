@@ -249,9 +249,10 @@ class Dataset:
         return hashlib.sha256((self.root / MANIFEST_NAME).read_bytes()).hexdigest()
 
     def verify_files(self) -> None:
-        """The fast part of :meth:`verify`: every file and map, not the schedules (each episode
-        checks its own schedule's digest as it is drawn, see ``EpisodeSpec.schedule_digest``)."""
-        self._raise(self._verify_files() + self._verify_maps())
+        """The fast part of :meth:`verify`, which a run does first: every file's hash, so each
+        map is the frozen one. Each episode checks the rest of what it uses as it is drawn: its
+        schedule's digest (``EpisodeSpec.schedule_digest``) and its map's validity (``World``)."""
+        self._raise(self._verify_files())
 
     def _raise(self, problems: list[str]) -> None:
         if problems:
