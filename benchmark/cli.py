@@ -19,6 +19,7 @@ from benchmark import PACKAGE_ROOT, perf
 from benchmark.cli_check import check_command
 from benchmark.cli_dataset import app as dataset_app
 from benchmark.cli_leaderboard import app as leaderboard_app
+from benchmark.cli_train import compare_command, train_command
 from benchmark.dataset import DatasetError, load_dataset
 from benchmark.protocol import START_CORNERS
 from benchmark.schedule import EpisodeKey
@@ -31,6 +32,8 @@ app = typer.Typer(
 )
 app.add_typer(dataset_app, name="dataset", help="List, inspect, verify and rebuild datasets.")
 app.command(name="check")(check_command)
+app.command(name="train")(train_command)
+app.command(name="train-compare")(compare_command)
 app.add_typer(leaderboard_app, name="leaderboard", help="Build the static leaderboard site.")
 err = Console(stderr=True)
 stdout = Console()
@@ -185,9 +188,10 @@ def perf_command(
     if not quick:
         figures = perf.runner_figures(root / "baselines" / "nearest_frontier", dataset)
         stdout.print(
-            f"runner, full {ds.manifest.id} test protocol of nearest frontier: bare loop "
-            f"{figures.bare:.2f} s, runner with 1 worker {figures.one_worker:.2f} s "
-            f"(overhead {figures.overhead:+.1%}), with 2 workers {figures.two_workers:.2f} s "
+            f"runner, full {ds.manifest.id} test protocol of nearest frontier: bare episodes "
+            f"{figures.bare:.2f} s, the runner around them {figures.runner:.2f} s (overhead "
+            f"{figures.overhead:+.1%}, interleaved); runner alone with 1 worker "
+            f"{figures.one_worker:.2f} s, with 2 workers {figures.two_workers:.2f} s "
             f"(speedup {figures.speedup:.2f}x)"
         )
         seconds = perf.end_to_end_seconds(
@@ -250,15 +254,7 @@ def run(
     ] = None,
 ) -> None:
     """Run a submission over a dataset's protocol into a resumable, verifiable run record."""
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
+    from benchmark.cli_progress import progress_bar
     from benchmark.records import RecordError
     from benchmark.runner import RunError, default_options, run_submission
     from benchmark.submission import read_manifest
@@ -279,11 +275,8 @@ def run(
         raise fail(str(exc)) from None
     folder = out or PACKAGE_ROOT / "submissions" / manifest.name / "runs" / f"{ds.id}-{split}"
     n_workers = workers or os.cpu_count() or 1
-    bar = Progress(
-        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-        TextColumn("{task.fields[rate]} ep/s"), TextColumn("failed {task.fields[failed]}"),
-        TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn(), console=err,
-    )  # fmt: skip
+    bar = progress_bar(err, "{task.description}", "{task.fields[rate]} ep/s",
+                       "failed {task.fields[failed]}")  # fmt: skip
     task = bar.add_task(manifest.name, total=None, rate="-", failed=0)
     began = time.monotonic()
 

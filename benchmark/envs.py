@@ -6,7 +6,7 @@ gives a centralised critic every robot's map and position (never the ground trut
 are drawn from a dataset split: ``reset(seed=s)`` picks the map, condition, start corner and a
 fresh failure schedule from ``s``; ``options`` may fix any of them.
 
-Requires the ``pettingzoo`` extra: ``pip install -e '.[rl]'``.
+PettingZoo and Gymnasium are dependencies of the project (DME-DRL trains on this environment).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from benchmark.dataset import Dataset, load_dataset
 from benchmark.episode import EpisodeSpec
 from benchmark.maps import UNKNOWN
 from benchmark.metrics import step_distances
-from benchmark.policy import Action, Observation
+from benchmark.policy import Action, Observation, check_action
 from benchmark.protocol import MOVES
 from benchmark.schedule import EpisodeKey
 from benchmark.world import World
@@ -38,8 +38,9 @@ def agent_name(robot: int) -> str:
 class ExplorationEnv(ParallelEnv):
     """Protocol v1 on a dataset split, with the thesis' reward ``w_new * new cells - w_dist * d``.
 
-    Actions are move indices (``Discrete(9)``: 0 stay, then N, NE, ..., NW); a learning method
-    that decides goals (like DME-DRL) turns them into moves itself with ``benchmark.planning``.
+    Actions are move indices (``Discrete(9)``: 0 stay, then N, NE, ..., NW). A method that
+    decides goals (like DME-DRL) may pass a protocol :class:`~benchmark.policy.Action` instead,
+    checked like a policy's: the simulator then routes it exactly as in the benchmark.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -72,6 +73,13 @@ class ExplorationEnv(ParallelEnv):
         self._known = np.zeros(rules.n_robots, dtype=np.int64)
         self.spec: EpisodeSpec | None = None
         self.key: EpisodeKey | None = None
+        self.last_distance = np.zeros(rules.n_robots)
+        """Distance each robot moved in the last step."""
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """The maps' height and width."""
+        return self._shape
 
     # ------------------------------------------------------------------------------ spaces
 
@@ -127,11 +135,15 @@ class ExplorationEnv(ParallelEnv):
         world = self._world
         if world is None or not self.agents:
             raise RuntimeError("call reset() before step()")
-        moves = [int(actions.get(agent, 0)) for agent in self.possible_agents]
+        step = world.step + 1
+        chosen = [
+            check_action(a, self._shape, robot, step) if isinstance(a, Action) else Action(int(a))
+            for robot, a in enumerate(actions.get(agent, 0) for agent in self.possible_agents)
+        ]
         before = world.trajectory().positions[-1].copy()
-        world.play([Action(move=m) for m in moves], [None] * len(moves))
+        world.play(chosen, [None] * len(chosen))
         after = world.trajectory().positions[-1]
-        moved = step_distances(np.stack([before, after]))[1]
+        moved = self.last_distance = step_distances(np.stack([before, after]))[1]
         rewards = {}
         for i, agent in enumerate(self.possible_agents):
             known = self._count_known(i)

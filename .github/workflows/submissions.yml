@@ -33,7 +33,7 @@ jobs:
           python-version: "3.11"
 
       - name: Install
-        run: pip install -e '.[dev]'
+        run: pip install torch==2.13.0 && pip install -e '.[dev]'
 
       - name: Check the changed submissions and replay their run records
         run: python -m benchmark.pr_check --base "origin/${{ github.base_ref }}"

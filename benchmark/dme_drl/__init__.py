@@ -1,0 +1,8 @@
+"""DME-DRL (He et al. 2020): MADDPG over frontier directions, as bundled in ``baselines/dme_drl``.
+
+``sectors``: the action (a direction) and the frontier target it selects; ``features``: what the
+actor sees; ``model``: the actor and critic networks; ``controller``: a robot's decision loop,
+shared by training and evaluation; ``replay`` and ``maddpg``: the learning algorithm; ``config``:
+the training configuration; ``train``: the training loop; ``curves``: its plots; ``compare``: the
+learned actor against its untrained and random-direction controls.
+"""

@@ -1,0 +1,70 @@
+"""The training configuration of DME-DRL, read from the submission's ``training.toml``."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from benchmark.validation import format_errors
+
+CONFIG_NAME = "training.toml"
+
+
+class TrainingConfigError(Exception):
+    """A training configuration that is missing or invalid; the message names file and field."""
+
+
+class TrainingConfig(BaseModel):
+    """Every hyper-parameter of a training run; the defaults are the issue's (MADDPG as in Lowe
+    et al. 2017 and the DME-DRL code), changes are explained in ``baselines/dme_drl/README.md``."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    algorithm: Literal["dme-drl-maddpg"] = "dme-drl-maddpg"
+    dataset: str = "usar-v1"
+    split: Literal["train"] = "train"
+    """Training never sees the test maps."""
+    conditions: list[str] | None = None
+    """Conditions drawn uniformly per episode; None: all of the dataset's."""
+    episodes: int = Field(2000, gt=0)
+    gamma: float = Field(0.95, gt=0, le=1)
+    tau: float = Field(0.01, gt=0, le=1)
+    actor_lr: float = Field(1e-4, gt=0)
+    critic_lr: float = Field(1e-3, gt=0)
+    batch_size: int = Field(100, gt=0)
+    replay_capacity: int = Field(5000, gt=0)
+    warmup_episodes: int = Field(100, ge=0)
+    """Episodes of experience gathered before the first update."""
+    update_every: int = Field(10, gt=0)
+    """Transitions (decision events) between updates."""
+    lstm_hidden: int = Field(128, gt=0)
+    critic_hidden: int = Field(256, gt=0)
+    gumbel_temperature: float = Field(1.0, gt=0)
+    logit_penalty: float = Field(1e-3, ge=0)
+    """Weight of the mean squared logits in the actor loss (MADDPG's regulariser)."""
+    grad_clip: float = Field(0.5, gt=0)
+    w_new: float = 0.02
+    w_dist: float = 1.0
+    distance_inputs: bool = True
+    """Give the actor each direction's target distance (not in the original; see the README)."""
+    threads: int = Field(1, gt=0)
+    """PyTorch CPU threads; results are reproducible for a fixed number."""
+    checkpoint_every: int = Field(50, gt=0)
+    """Episodes between checkpoints (and at the end)."""
+
+
+def load_config(folder: Path) -> TrainingConfig:
+    path = folder / CONFIG_NAME
+    if not path.is_file():
+        raise TrainingConfigError(f"{path}: missing; a trainable submission has a {CONFIG_NAME}")
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise TrainingConfigError(f"{path}: not valid TOML: {exc}") from None
+    try:
+        return TrainingConfig.model_validate(raw)
+    except ValidationError as exc:
+        raise TrainingConfigError(format_errors(path, exc)) from None

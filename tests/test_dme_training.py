@@ -1,0 +1,175 @@
+"""DME-DRL's training: reproducible from its seed, resumable, and its weights run as a
+submission (the smoke test: a few episodes of training, then evaluation)."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from benchmark.cli import app
+from benchmark.dataset import load_dataset
+from benchmark.dme_drl.compare import compare
+from benchmark.dme_drl.config import TrainingConfig, TrainingConfigError, load_config
+from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME, Trainer, TrainingError, train
+from benchmark.dme_drl.weights import load_weights
+from benchmark.episode import run_episode
+from benchmark.metrics import episode_metrics
+from benchmark.submission import load_submission
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = TrainingConfig(
+    episodes=4, warmup_episodes=1, batch_size=8, replay_capacity=300, update_every=2,
+    lstm_hidden=16, critic_hidden=32, checkpoint_every=1,
+)  # fmt: skip
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_same_seed_gives_the_same_weights_and_another_seed_others(tmp_path: Path) -> None:
+    a = train(SMALL, tmp_path / "a", seed=5, episodes=3)
+    train(SMALL, tmp_path / "b", seed=5, episodes=3)
+    train(SMALL, tmp_path / "c", seed=6, episodes=3)
+    assert a.updates > 0  # learning happened, so the weights moved
+    assert _digest(tmp_path / "a" / WEIGHTS_NAME) == _digest(tmp_path / "b" / WEIGHTS_NAME)
+    assert _digest(tmp_path / "a" / WEIGHTS_NAME) != _digest(tmp_path / "c" / WEIGHTS_NAME)
+    assert (tmp_path / "a" / LOG_NAME).read_bytes() == (tmp_path / "b" / LOG_NAME).read_bytes()
+
+
+def test_an_interrupted_run_resumes_to_the_same_weights(tmp_path: Path) -> None:
+    train(SMALL, tmp_path / "whole", seed=2, episodes=4)
+    train(SMALL, tmp_path / "parts", seed=2, episodes=2)
+    # A crash after episode 3 was logged but before its checkpoint: the row is played again.
+    with (tmp_path / "parts" / LOG_NAME).open("a") as f:
+        f.write("2,99,comm-0,top-left,1,0,0.5,-1.0,1.0,1,1,0,,\n")
+    with pytest.raises(TrainingError, match="--resume"):
+        train(SMALL, tmp_path / "parts", seed=2, episodes=4)
+    train(SMALL, tmp_path / "parts", seed=2, episodes=4, resume=True)
+    whole, parts = tmp_path / "whole", tmp_path / "parts"
+    assert _digest(whole / WEIGHTS_NAME) == _digest(parts / WEIGHTS_NAME)
+    assert (whole / LOG_NAME).read_bytes() == (parts / LOG_NAME).read_bytes()
+
+
+def test_a_resume_with_another_seed_or_configuration_is_refused(tmp_path: Path) -> None:
+    train(SMALL, tmp_path, seed=1, episodes=1)
+    with pytest.raises(TrainingError, match="'seed'"):
+        train(SMALL, tmp_path, seed=2, episodes=2, resume=True)
+    other = SMALL.model_copy(update={"gamma": 0.9})
+    with pytest.raises(TrainingError, match="'config'"):
+        train(other, tmp_path, seed=1, episodes=2, resume=True)
+
+
+def test_running_out_of_time_is_not_terminal_but_completing_the_map_is(tmp_path: Path) -> None:
+    trainer = Trainer(SMALL, tmp_path, seed=3)
+    ds = trainer.env.ds
+    full_rules = ds.rules
+    # The same episodes cut short at 15 steps: none can complete.
+    ds.rules = dataclasses.replace(full_rules, t_max=15)
+    try:
+        trainer.play_episode()
+    finally:
+        ds.rules = full_rules
+    n = trainer.buffer.size
+    assert n > 0 and not trainer.buffer.done[:n].any()
+    before = n
+    log = trainer.play_episode()
+    assert log.row["completed"] == 1
+    done = trainer.buffer.done[before : trainer.buffer.size]
+    assert done[-1] and not done[:-1].any()
+
+
+def test_smoke_a_few_episodes_of_training_then_evaluation_as_a_submission(tmp_path: Path) -> None:
+    """Train briefly, ship the weights into a copy of the baseline, run and compare it."""
+    train(SMALL, tmp_path / "run", seed=0, episodes=3)
+    sub = tmp_path / "dme_drl"
+    shutil.copytree(ROOT / "baselines" / "dme_drl", sub,
+                    ignore=shutil.ignore_patterns("training", "__pycache__"))  # fmt: skip
+    (sub / "training.toml").write_text(
+        "episodes = 2\nwarmup_episodes = 1\nbatch_size = 8\nupdate_every = 2\n"
+        "lstm_hidden = 16\ncritic_hidden = 32\n"
+    )
+    result = CliRunner().invoke(app, ["train", str(sub), "--seed", "0",
+                                      "--out", str(tmp_path / "cli"), "--ship"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "cli" / "learning_curve.png").stat().st_size > 0
+    shipped = load_submission(sub)  # the manifest's sha256 was updated, or this would fail
+    assert shipped.manifest.files[WEIGHTS_NAME] == _digest(sub / WEIGHTS_NAME)
+    _, actors = load_weights(sub / WEIGHTS_NAME)
+    ds = load_dataset("usar-v1")
+    key = ds.episode_keys("test")[0]
+    metrics = episode_metrics(run_episode(shipped.factory, ds.episode(key)).trajectory, ds.rules)
+    assert metrics.steps > 0
+    with (tmp_path / "cli" / LOG_NAME).open() as f:
+        assert len(list(csv.DictReader(f))) == 2
+    report = compare(sub / WEIGHTS_NAME, maps=1)
+    assert report.episodes == 16 and len(report.comparisons) == 2
+    assert np.isfinite(report.trained_steps.mean)
+    assert len(actors) == ds.rules.n_robots
+
+
+def test_the_shipped_policy_plays_the_shipped_weights(tmp_path: Path) -> None:
+    """The evaluation loads the trained weights (the original's never loaded a checkpoint)."""
+    folder = ROOT / "baselines" / "dme_drl"
+    sub = load_submission(folder)
+    ds = load_dataset("usar-v1")
+    key = ds.episode_keys("test")[5]
+    shipped = run_episode(sub.factory, ds.episode(key)).trajectory.digest()
+    # The same code with other weights decides otherwise.
+    copy = tmp_path / "dme_drl"
+    shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    blob = torch.load(copy / WEIGHTS_NAME, weights_only=True)
+    for state in blob["actors"]:
+        for name in state:
+            state[name] = torch.zeros_like(state[name]) if "head" in name else state[name]
+    torch.save(blob, copy / WEIGHTS_NAME)
+    text = (copy / "submission.toml").read_text()
+    old = sub.manifest.files[WEIGHTS_NAME]
+    (copy / "submission.toml").write_text(text.replace(old, _digest(copy / WEIGHTS_NAME)))
+    other = load_submission(copy)
+    assert run_episode(other.factory, ds.episode(key)).trajectory.digest() != shipped
+
+
+def test_train_command_errors_are_clear_and_exit_non_zero(tmp_path: Path) -> None:
+    runner = CliRunner()
+    result = runner.invoke(app, ["train", str(ROOT / "baselines" / "nearest_frontier"),
+                                 "--out", str(tmp_path / "x")])  # fmt: skip
+    assert result.exit_code == 2 and "training.toml: missing" in result.output
+    result = runner.invoke(app, ["train", str(ROOT / "baselines" / "dme_drl"), "--resume",
+                                 "--out", str(tmp_path / "y"), "--device", "tpu"])  # fmt: skip
+    assert result.exit_code == 2 and "--device" in result.output
+    assert not (tmp_path / "x").exists()
+
+
+def test_training_configuration_errors_name_the_file_and_field(tmp_path: Path) -> None:
+    with pytest.raises(TrainingConfigError, match="missing"):
+        load_config(tmp_path)
+    (tmp_path / "training.toml").write_text("gama = 0.9\n")
+    with pytest.raises(TrainingConfigError, match=r"training\.toml: field 'gama'"):
+        load_config(tmp_path)
+    (tmp_path / "training.toml").write_text("split = 'test'\n")
+    with pytest.raises(TrainingConfigError, match="field 'split'"):
+        load_config(tmp_path)
+    assert load_config(ROOT / "baselines" / "dme_drl").dataset == "usar-v1"
+
+
+def test_a_tensorboard_log_is_written_when_asked(tmp_path: Path) -> None:
+    train(SMALL, tmp_path, seed=0, episodes=2, tensorboard=True)
+    events = list((tmp_path / "tensorboard").glob("events.out.tfevents.*"))
+    assert events and events[0].stat().st_size > 0
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(tmp_path / "tensorboard"))
+    acc.Reload()
+    rewards = [e.value for e in acc.Scalars("episode/team_reward")]
+    with (tmp_path / LOG_NAME).open() as f:
+        logged = [float(r["team_reward"]) for r in csv.DictReader(f)]
+    assert rewards == pytest.approx(logged)
