@@ -92,10 +92,10 @@ class RunnerFigures:
     """Seconds of ``run_submission`` with 1 worker (records, provenance, fsyncs), the bare
     episodes played inside it taken out."""
     one_worker: float
-    """Fastest pass of ``run_submission`` with 1 worker, on its own."""
+    """A pass of ``run_submission`` with 1 worker, on its own: of the (1 worker, 2 workers)
+    pairs of passes run back to back, the pair of median speedup."""
     two_workers: float
-    """Fastest pass with 2 worker processes. Fastest, not median: this machine's speed drifts by
-    a fifth within a minute, and the least disturbed pass is the best estimate of each cost."""
+    """The pass with 2 worker processes of that pair."""
 
     @property
     def overhead(self) -> float:
@@ -148,13 +148,14 @@ def runner_figures(submission: Path, dataset: str, repeats: int = 5) -> RunnerFi
             total = timed_run(1, f"paired-{i}", play_bare)
             bare.append(inside)
             runner.append(total - inside)
-        one = [timed_run(1, f"1-{i}") for i in range(repeats)]
-        # Pools fork this process, which leaves it slower for a while (copy-on-write faults):
-        # the pooled runs come after every single-process one.
-        two = [timed_run(2, f"2-{i}") for i in range(repeats)]
+        # One worker, then two, alternately: each pair sees the same machine, whose speed drifts
+        # by up to a fifth within a minute. (After a pool has forked this process, its next
+        # single-process run pays a minor page fault per page it writes: tens of milliseconds.)
+        pairs_12 = [(timed_run(1, f"1-{i}"), timed_run(2, f"2-{i}")) for i in range(repeats)]
     pairs = sorted(zip(runner, bare, strict=True), key=lambda rb: rb[0] / rb[1])
     median_runner, median_bare = pairs[len(pairs) // 2]
-    return RunnerFigures(median_bare, median_runner, min(one), min(two))
+    one, two = sorted(pairs_12, key=lambda p: p[0] / p[1])[len(pairs_12) // 2]
+    return RunnerFigures(median_bare, median_runner, one, two)
 
 
 def play_protocol(submission: Path, dataset: str, split: str = "test") -> int:
