@@ -19,7 +19,7 @@ from benchmark.dataset import load_dataset
 from benchmark.dme_drl.compare import compare
 from benchmark.dme_drl.config import TrainingConfig, TrainingConfigError, load_config
 from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME, Trainer, TrainingError, train
-from benchmark.dme_drl.weights import load_weights
+from benchmark.dme_drl.weights import WeightsError, load_weights
 from benchmark.episode import run_episode
 from benchmark.metrics import episode_metrics
 from benchmark.submission import load_submission
@@ -173,3 +173,23 @@ def test_a_tensorboard_log_is_written_when_asked(tmp_path: Path) -> None:
     with (tmp_path / LOG_NAME).open() as f:
         logged = [float(r["team_reward"]) for r in csv.DictReader(f)]
     assert rewards == pytest.approx(logged)
+
+
+def test_a_damaged_checkpoint_or_weights_file_is_an_error_naming_the_file(tmp_path: Path) -> None:
+    train(SMALL, tmp_path / "run", seed=1, episodes=1)
+    checkpoint = tmp_path / "run" / "checkpoint"
+    log_before = (tmp_path / "run" / LOG_NAME).read_bytes()
+    (checkpoint / "replay.npz").write_bytes(b"truncated")
+    with pytest.raises(TrainingError, match=r"checkpoint does not load"):
+        train(SMALL, tmp_path / "run", seed=1, episodes=2, resume=True)
+    (checkpoint / "meta.json").write_text("{not json")
+    with pytest.raises(TrainingError, match=r"meta\.json: not a checkpoint"):
+        train(SMALL, tmp_path / "run", seed=1, episodes=2, resume=True)
+    assert (tmp_path / "run" / LOG_NAME).read_bytes() == log_before  # nothing written was lost
+
+    with pytest.raises(WeightsError, match="missing"):
+        load_weights(tmp_path / "nowhere.pt")
+    bad = tmp_path / "bad.pt"
+    torch.save({"meta": {"shape": [20, 20]}}, bad)
+    with pytest.raises(WeightsError, match=r"bad\.pt: not a DME-DRL weights file"):
+        load_weights(bad)

@@ -280,19 +280,26 @@ class Trainer:
         meta_path = folder / "meta.json"
         if not meta_path.is_file():
             raise TrainingError(f"{self.out}: no checkpoint to resume from")
-        meta = json.loads(meta_path.read_text())
-        if meta["seed"] != self.seed:
-            raise TrainingError(f"{meta_path}: field 'seed' is {meta['seed']}, not {self.seed}")
-        if meta["config"] != self.config.model_dump(mode="json"):
+        try:
+            meta = json.loads(meta_path.read_text())
+            seed, config = meta["seed"], meta["config"]
+        except (json.JSONDecodeError, KeyError, TypeError) as exc:
+            raise TrainingError(f"{meta_path}: not a checkpoint's metadata ({exc})") from None
+        if seed != self.seed:
+            raise TrainingError(f"{meta_path}: field 'seed' is {seed}, not {self.seed}")
+        if config != self.config.model_dump(mode="json"):
             raise TrainingError(f"{meta_path}: field 'config' differs from this configuration")
-        state = torch.load(folder / "state.pt", weights_only=True)
-        self.agent.load_state_dict(state["agent"])
-        self.torch_init.set_state(state["init"])
-        self.noise.set_state(state["noise"])
-        self.buffer.load(folder / "replay.npz")
-        self.replay_rng.bit_generator.state = meta["replay_rng"]
-        self.episode, self.transitions = meta["episode"], meta["transitions"]
-        self.updates = meta["updates"]
+        try:
+            state = torch.load(folder / "state.pt", weights_only=True)
+            self.agent.load_state_dict(state["agent"])
+            self.torch_init.set_state(state["init"])
+            self.noise.set_state(state["noise"])
+            self.buffer.load(folder / "replay.npz")
+            self.replay_rng.bit_generator.state = meta["replay_rng"]
+            self.episode, self.transitions = meta["episode"], meta["transitions"]
+            self.updates = meta["updates"]
+        except (OSError, RuntimeError, KeyError, TypeError, ValueError, EOFError) as exc:
+            raise TrainingError(f"{folder}: the checkpoint does not load ({exc})") from None
         _keep_rows(self.out / LOG_NAME, self.episode)
 
 

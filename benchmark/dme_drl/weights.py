@@ -25,15 +25,24 @@ def save_weights(path: Path, actors: list[Actor], config: TrainingConfig,
     tmp.replace(path)
 
 
+class WeightsError(ValueError):
+    """A weights file that is missing or does not hold DME-DRL actors; names the file."""
+
+
 def load_weights(path: Path) -> tuple[dict[str, Any], list[Actor]]:
     """The metadata and the actors (in evaluation mode) of a weights file."""
-    blob = torch.load(path, weights_only=True, map_location="cpu")
-    meta = blob["meta"]
-    shape = (int(meta["shape"][0]), int(meta["shape"][1]))
-    extras = n_extras(int(meta["n_robots"]), bool(meta["distance_inputs"]))
-    actors = []
-    for state in blob["actors"]:
-        actor = Actor(shape, extras, int(meta["lstm_hidden"]))
-        actor.load_state_dict(state)
-        actors.append(actor.eval())
+    if not path.is_file():
+        raise WeightsError(f"{path}: missing")
+    try:
+        blob = torch.load(path, weights_only=True, map_location="cpu")
+        meta = blob["meta"]
+        shape = (int(meta["shape"][0]), int(meta["shape"][1]))
+        extras = n_extras(int(meta["n_robots"]), bool(meta["distance_inputs"]))
+        actors = []
+        for state in blob["actors"]:
+            actor = Actor(shape, extras, int(meta["lstm_hidden"]))
+            actor.load_state_dict(state)
+            actors.append(actor.eval())
+    except (RuntimeError, KeyError, TypeError, ValueError, EOFError) as exc:
+        raise WeightsError(f"{path}: not a DME-DRL weights file ({exc})") from None
     return meta, actors
