@@ -140,9 +140,9 @@ class ExplorationEnv(ParallelEnv):
             check_action(a, self._shape, robot, step) if isinstance(a, Action) else Action(int(a))
             for robot, a in enumerate(actions.get(agent, 0) for agent in self.possible_agents)
         ]
-        before = world.trajectory().positions[-1].copy()
+        before = world.positions()
         world.play(chosen, [None] * len(chosen))
-        after = world.trajectory().positions[-1]
+        after = world.positions()
         moved = self.last_distance = step_distances(np.stack([before, after]))[1]
         rewards = {}
         for i, agent in enumerate(self.possible_agents):

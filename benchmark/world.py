@@ -133,6 +133,10 @@ class World:
             return maps, None
         return maps, self._rec_team_known[: self.step + 1].reshape(-1, *self.shape).copy()
 
+    def positions(self) -> np.ndarray:
+        """int64[N, 2]: every robot's cell now (a copy); cheaper than a whole trajectory."""
+        return self._pos.copy()
+
     def trajectory(self) -> Trajectory:
         """What has been recorded so far, steps 0 .. current."""
         s = self.step + 1
