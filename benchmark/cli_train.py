@@ -50,7 +50,7 @@ def train_command(
     from benchmark.cli_progress import progress_bar
     from benchmark.dme_drl.config import TrainingConfigError, load_config
     from benchmark.dme_drl.curves import plot_learning_curve
-    from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME, TrainingError, train
+    from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME, EpisodeLog, TrainingError, train
     from benchmark.submission import SubmissionError, read_manifest
 
     if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
@@ -66,8 +66,8 @@ def train_command(
                        "steps {task.fields[steps]}")  # fmt: skip
     task = bar.add_task(manifest.name, total=total, reward="-", steps="-")
 
-    def progress(done: int, all_: int, log: object) -> None:
-        row = log.row  # type: ignore[attr-defined]
+    def progress(done: int, all_: int, log: EpisodeLog) -> None:
+        row = log.row
         bar.update(task, completed=done, reward=f"{row['team_reward']:.1f}", steps=row["steps"])
 
     try:
@@ -117,6 +117,7 @@ def compare_command(
 
     from benchmark.dme_drl.compare import compare
     from benchmark.dme_drl.train import WEIGHTS_NAME
+    from benchmark.stats import Estimate
 
     weights = submission / WEIGHTS_NAME
     if not weights.is_file():
@@ -126,8 +127,8 @@ def compare_command(
         report = compare(weights, maps=maps, seed=seed,
                          progress=lambda d, t: bar.update(task, completed=d, total=t))  # fmt: skip
 
-    def ci(e: object) -> str:
-        return f"{e.mean:.1f} [{e.low:.1f}, {e.high:.1f}]"  # type: ignore[attr-defined]
+    def ci(e: Estimate) -> str:
+        return f"{e.mean:.1f} [{e.low:.1f}, {e.high:.1f}]"
 
     table = Table(title=f"{report.episodes} training episodes on {report.maps} maps")
     for column in ("policy", "steps", "distance", "Δsteps trained-control", "trained won"):

@@ -1,9 +1,10 @@
 """What DME-DRL's actor sees at a decision, built from the robot's observation only.
 
 A frame is the robot's map as int8 codes (-1 unknown, 0 free, 1 obstacle, 2 the robot's own
-cell); the network receives it as three 0/1 planes (free, obstacle, own cell), never raw codes
-(the original fed raw cell codes, unnormalised). A robot keeps its last ``HISTORY`` decision
-frames; before it has made that many, the missing ones are all-unknown frames.
+cell); the network receives it as three 0/1 planes, free, obstacle and own cell
+(``model.to_planes``), never raw codes (the original fed raw cell codes, unnormalised). A robot
+keeps its last ``HISTORY`` decision frames; before it has made that many, the missing ones are
+all-unknown frames.
 """
 
 from __future__ import annotations
@@ -55,9 +56,3 @@ def distance_features(distances: np.ndarray, shape: tuple[int, int]) -> np.ndarr
     """float32[8]: each direction's target path distance over (H + W), -1 where masked."""
     scaled = distances / float(shape[0] + shape[1])
     return np.where(np.isfinite(scaled), scaled, -1.0).astype(np.float32)
-
-
-def planes(frames: np.ndarray) -> np.ndarray:
-    """float32[..., PLANES, H, W] from int8 frames [..., H, W] (numpy; the torch side mirrors)."""
-    free = (frames == 0) | (frames == SELF)
-    return np.stack([free, frames == 1, frames == SELF], axis=-3).astype(np.float32)

@@ -48,14 +48,7 @@ class TrainingError(Exception):
 @dataclass(frozen=True)
 class EpisodeLog:
     row: dict[str, Any]
-
-    @property
-    def team_reward(self) -> float:
-        return float(self.row["team_reward"])
-
-    @property
-    def steps(self) -> int:
-        return int(self.row["steps"])
+    """The episode's row of ``log.csv``, by ``LOG_FIELDS``."""
 
 
 Progress = Callable[[int, int, EpisodeLog], None]
