@@ -10,15 +10,14 @@ import torch
 
 from benchmark.dme_drl.controller import DMEController
 from benchmark.dme_drl.features import DecisionInputs
-from benchmark.dme_drl.model import Actor, masked
+from benchmark.dme_drl.model import Actor, decision_logits
 from benchmark.policy import Action, Observation, PolicyFactory, RobotContext
 
 
 def best_direction(actor: Actor, inputs: DecisionInputs) -> int:
     """The actor's highest-scoring allowed direction (no sampling at test time)."""
     with torch.no_grad():
-        logits = actor(torch.from_numpy(inputs.frames)[None], torch.from_numpy(inputs.extras)[None])
-        return int(masked(logits, torch.from_numpy(inputs.mask)[None]).argmax(-1).item())
+        return int(decision_logits(actor, inputs).argmax(-1).item())
 
 
 class DMERobot:

@@ -19,7 +19,14 @@ from torch.nn import functional as F
 
 from benchmark.dme_drl.config import TrainingConfig
 from benchmark.dme_drl.features import DecisionInputs
-from benchmark.dme_drl.model import Actor, Critic, critic_planes, initialise, masked
+from benchmark.dme_drl.model import (
+    Actor,
+    Critic,
+    critic_planes,
+    decision_logits,
+    initialise,
+    masked,
+)
 from benchmark.dme_drl.sectors import N_DIRECTIONS
 
 
@@ -81,16 +88,9 @@ class MADDPG:
     def explore(self, robot: int, inputs: DecisionInputs, generator: torch.Generator) -> int:
         """A direction sampled from the actor's Gumbel-softmax over the allowed directions."""
         with torch.no_grad():
-            logits = self.actors[robot](*self._one(inputs))
-            noisy = gumbel_softmax(masked(logits, self._mask(inputs)), 1.0, generator)
+            logits = decision_logits(self.actors[robot], inputs, self.device)
+            noisy = gumbel_softmax(logits, 1.0, generator)
         return int(noisy.argmax(-1).item())
-
-    def _one(self, inputs: DecisionInputs) -> tuple[torch.Tensor, torch.Tensor]:
-        frames = torch.from_numpy(inputs.frames).unsqueeze(0).to(self.device)
-        return frames, torch.from_numpy(inputs.extras).unsqueeze(0).to(self.device)
-
-    def _mask(self, inputs: DecisionInputs) -> torch.Tensor:
-        return torch.from_numpy(inputs.mask).unsqueeze(0).to(self.device)
 
     # ------------------------------------------------------------------------------ learning
 

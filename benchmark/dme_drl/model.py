@@ -22,7 +22,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from benchmark.dme_drl.features import PLANES, SELF
+from benchmark.dme_drl.features import PLANES, SELF, DecisionInputs
 from benchmark.dme_drl.sectors import N_DIRECTIONS
 
 
@@ -49,6 +49,14 @@ def to_planes(frames: torch.Tensor) -> torch.Tensor:
 
 def masked(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return logits.masked_fill(~mask, -1e9)
+
+
+def decision_logits(actor: Actor, inputs: DecisionInputs, device: str | torch.device = "cpu"
+                    ) -> torch.Tensor:  # fmt: skip
+    """The actor's masked logits [1, 8] for one decision (a batch of one, on ``device``)."""
+    frames = torch.from_numpy(inputs.frames).unsqueeze(0).to(device)
+    extras = torch.from_numpy(inputs.extras).unsqueeze(0).to(device)
+    return masked(actor(frames, extras), torch.from_numpy(inputs.mask).unsqueeze(0).to(device))
 
 
 class Actor(nn.Module):
