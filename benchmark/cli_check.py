@@ -21,7 +21,13 @@ _err = Console(stderr=True)
 
 def check_command(
     path: Annotated[Path, typer.Argument(help="Submission folder, e.g. submissions/my_method.")],
-    dataset: Annotated[str, typer.Option(help="Dataset whose episodes are played.")] = "usar-v1",
+    dataset: Annotated[
+        str | None,
+        typer.Option(
+            help="Dataset whose episodes are played (default usar-v1, or the first "
+            "dataset of a per-track trained_on table that lacks it)."
+        ),
+    ] = None,
 ) -> None:
     """Check a submission before opening a pull request: manifest, files, entry point, a short
     episode, the same episode isolated, and determinism."""

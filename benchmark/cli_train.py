@@ -25,8 +25,20 @@ def _fail(message: str) -> typer.Exit:
     return typer.Exit(2)
 
 
+DATASET_HELP = (
+    "The track, for a submission that trains per dataset: its DATASET/ folder holds "
+    "that track's training.toml and shipped weights."
+)
+
+
+def track_folder(submission: Path, dataset: str | None) -> Path:
+    """Where a submission keeps a track's training.toml and weights: DATASET/, or itself."""
+    return submission / dataset if dataset else submission
+
+
 def train_command(
     submission: Annotated[Path, typer.Argument(help="A trainable submission (has training.toml).")],
+    dataset: Annotated[str | None, typer.Option(help=DATASET_HELP)] = None,
     episodes: Annotated[
         int | None, typer.Option(help="Episodes in all (default: training.toml's).")
     ] = None,
@@ -48,19 +60,26 @@ def train_command(
 ) -> None:
     """Train a submission's policy on its training split, with checkpoints and resume."""
     from benchmark.cli_progress import progress_bar
-    from benchmark.dme_drl.config import TrainingConfigError, load_config
+    from benchmark.dme_drl.config import CONFIG_NAME, TrainingConfigError, load_config
     from benchmark.dme_drl.curves import plot_learning_curve
     from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME, EpisodeLog, TrainingError, train
     from benchmark.submission import SubmissionError, read_manifest
 
     if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
         raise _fail(f"--device must be cpu or cuda, not {device!r}")
+    track = track_folder(submission, dataset)
     try:
         manifest = read_manifest(submission)
-        config = load_config(submission)
+        config = load_config(track)
     except (SubmissionError, TrainingConfigError) as exc:
-        raise _fail(str(exc)) from None
-    folder = out or PACKAGE_ROOT / "training" / f"{manifest.name}-seed{seed}"
+        tracks = sorted(p.parent.name for p in submission.glob(f"*/{CONFIG_NAME}"))
+        hint = f" (it trains per track: pass --dataset {' or '.join(tracks)})" if tracks else ""
+        raise _fail(f"{exc}{'' if dataset else hint}") from None
+    if dataset and config.dataset != dataset:
+        raise _fail(f"{track / CONFIG_NAME}: field 'dataset' is {config.dataset!r}, "
+                    f"but this is the folder of {dataset!r}")  # fmt: skip
+    label = f"{manifest.name}-{dataset}" if dataset else manifest.name
+    folder = out or PACKAGE_ROOT / "training" / f"{label}-seed{seed}"
     total = episodes or config.episodes
     bar = progress_bar(err, "training {task.description}", "episode reward {task.fields[reward]}",
                        "steps {task.fields[steps]}")  # fmt: skip
@@ -81,32 +100,38 @@ def train_command(
     plot_learning_curve(folder / LOG_NAME, folder / "learning_curve.png", config.warmup_episodes)
     stdout.print(f"training run: {folder} (weights {folder / WEIGHTS_NAME})")
     if ship:
-        digest = ship_weights(submission, folder)
-        stdout.print(f"shipped into {submission}: {WEIGHTS_NAME} sha256 {digest}")
+        try:
+            digest = ship_weights(submission, folder, dataset)
+        except SubmissionError as exc:
+            raise _fail(str(exc)) from None
+        stdout.print(f"shipped into {track}: {WEIGHTS_NAME} sha256 {digest}")
 
 
-def ship_weights(submission: Path, run: Path) -> str:
-    """Copy a run's weights, log and curve into the submission, and set the weights' sha256 in
-    its manifest (whose ``files`` must already list the weights)."""
+def ship_weights(submission: Path, run: Path, dataset: str | None = None) -> str:
+    """Copy a run's weights, log and curve into the submission (its DATASET/ folder, for a track),
+    and set the weights' sha256 in its manifest (whose ``files`` must already list them)."""
     from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME
     from benchmark.submission import MANIFEST_NAME, SubmissionError
 
+    track = track_folder(submission, dataset)
+    rel = f"{dataset}/{WEIGHTS_NAME}" if dataset else WEIGHTS_NAME
     manifest = submission / MANIFEST_NAME
     text = manifest.read_text(encoding="utf-8")
-    line = re.compile(rf'^("?{re.escape(WEIGHTS_NAME)}"?\s*=\s*)"[0-9a-f]*"', re.MULTILINE)
+    line = re.compile(rf'^("?{re.escape(rel)}"?\s*=\s*)"[0-9a-f]*"', re.MULTILINE)
     if not line.search(text):
-        raise SubmissionError(f"{manifest}: field 'files' has no {WEIGHTS_NAME!r} entry to update")
-    (submission / SHIPPED_LOG).parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(run / WEIGHTS_NAME, submission / WEIGHTS_NAME)
-    shutil.copyfile(run / LOG_NAME, submission / SHIPPED_LOG)
-    shutil.copyfile(run / "learning_curve.png", submission / SHIPPED_CURVE)
-    digest = hashlib.sha256((submission / WEIGHTS_NAME).read_bytes()).hexdigest()
+        raise SubmissionError(f"{manifest}: field 'files' has no {rel!r} entry to update")
+    (track / SHIPPED_LOG).parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(run / WEIGHTS_NAME, track / WEIGHTS_NAME)
+    shutil.copyfile(run / LOG_NAME, track / SHIPPED_LOG)
+    shutil.copyfile(run / "learning_curve.png", track / SHIPPED_CURVE)
+    digest = hashlib.sha256((track / WEIGHTS_NAME).read_bytes()).hexdigest()
     manifest.write_text(line.sub(rf'\g<1>"{digest}"', text), encoding="utf-8")
     return digest
 
 
 def compare_command(
     submission: Annotated[Path, typer.Argument(help="A trained DME-DRL submission.")],
+    dataset: Annotated[str | None, typer.Option(help=DATASET_HELP)] = None,
     maps: Annotated[int, typer.Option(help="Training maps to play (16 episodes each).")] = 20,
     seed: Annotated[int, typer.Option(help="Seed of the untrained weights and the intervals.")] = 0,
 ) -> None:
@@ -119,12 +144,12 @@ def compare_command(
     from benchmark.dme_drl.train import WEIGHTS_NAME
     from benchmark.stats import Estimate
 
-    weights = submission / WEIGHTS_NAME
+    weights = track_folder(submission, dataset) / WEIGHTS_NAME
     if not weights.is_file():
         raise _fail(f"{weights}: missing")
     with Progress(console=err, transient=True) as bar:
         task = bar.add_task("playing", total=None)
-        report = compare(weights, maps=maps, seed=seed,
+        report = compare(weights, dataset, maps=maps, seed=seed,
                          progress=lambda d, t: bar.update(task, completed=d, total=t))  # fmt: skip
 
     def ci(e: Estimate) -> str:

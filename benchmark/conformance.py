@@ -95,7 +95,7 @@ class CheckReport:
 
 
 def check_submission(
-    folder: Path, dataset: str = "usar-v1", *, decision_timeout: float = 10.0
+    folder: Path, dataset: str | None = None, *, decision_timeout: float = 10.0
 ) -> CheckReport:
     """Run the conformance check on a submission folder; see the module docstring.
 
@@ -130,7 +130,7 @@ def check_submission(
         return report
     add(CheckItem(ENTRY_POINT, True, f"{manifest.entry_point} imports and is callable"))
 
-    ds = load_dataset(dataset)
+    ds = load_dataset(dataset or _default_dataset(manifest))
     first, second = _episodes(ds)
     with DecisionTimer(decision_timeout) as timer:
 
@@ -142,8 +142,19 @@ def check_submission(
     return report
 
 
+def _default_dataset(manifest: SubmissionManifest) -> str:
+    """usar-v1, unless the submission has per-track weights and none for it: then its first."""
+    tracks = manifest.trained_on
+    if isinstance(tracks, dict) and "usar-v1" not in tracks:
+        return next(iter(tracks))
+    return "usar-v1"
+
+
 def _describe(manifest: SubmissionManifest) -> str:
-    trained = f", trained on {manifest.trained_on}" if manifest.trained else ""
+    on = manifest.trained_on
+    if isinstance(on, dict):
+        on = ", ".join(f"{split} for {dataset}" for dataset, split in on.items())
+    trained = f", trained on {on}" if manifest.trained else ""
     return f"{manifest.name} {manifest.version}, entry point {manifest.entry_point}{trained}"
 
 
@@ -293,7 +304,7 @@ def _main(argv: list[str]) -> int:
     """``python -m benchmark.conformance FOLDER [DATASET]``: the report as one JSON line, for a
     caller that keeps the submission's code out of its own process (:mod:`benchmark.pr_check`).
     """
-    folder, dataset = Path(argv[0]), argv[1] if len(argv) > 1 else "usar-v1"
+    folder, dataset = Path(argv[0]), argv[1] if len(argv) > 1 else None
     report = check_submission(folder, dataset)
     print(REPORT_PREFIX + report.to_json(), flush=True)
     return 0 if report.ok else 1

@@ -18,7 +18,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from benchmark.dataset import Dataset, load_dataset
+from benchmark.dataset import Dataset, DatasetError, load_dataset
 from benchmark.episode import EpisodeSpec
 from benchmark.maps import UNKNOWN
 from benchmark.metrics import step_distances
@@ -67,7 +67,12 @@ class ExplorationEnv(ParallelEnv):
         rules = self.ds.rules
         self.possible_agents = [agent_name(i) for i in range(rules.n_robots)]
         self.agents: list[str] = []
-        h, w = self.ds.manifest.generator.shape
+        try:
+            h, w = self.ds.manifest.generator.shape
+        except DatasetError as exc:  # a PettingZoo env's observation spaces have one shape
+            raise DatasetError(
+                f"{self.ds.manifest.id}: ExplorationEnv needs maps of one shape, but {exc}"
+            ) from None
         self._shape = (h, w)
         self._world: World | None = None
         self._known = np.zeros(rules.n_robots, dtype=np.int64)

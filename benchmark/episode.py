@@ -46,6 +46,8 @@ class EpisodeSpec:
     """The digest a frozen dataset recorded for this episode's schedule: drift is an error."""
     label: str = "episode"
     """A readable name for messages, e.g. ``test/003/comm-80/top-left/1``."""
+    dataset: str | None = None
+    """The id of the frozen dataset the episode comes from, told to the robots."""
 
     def schedule(self) -> FailureSchedule:
         """The episode's failure schedule, checked against the recorded digest if there is one."""
@@ -94,6 +96,7 @@ def robot_contexts(spec: EpisodeSpec) -> list[RobotContext]:
             comm_range=rules.comm_range,
             t_max=rules.t_max,
             rng=np.random.Generator(np.random.PCG64(seed)),
+            dataset=spec.dataset,
         )
         for robot, seed in enumerate(spec.policy_seeds)
     ]

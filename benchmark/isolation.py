@@ -33,6 +33,7 @@ def _context_fields(ctx: RobotContext, seed: np.random.SeedSequence) -> dict[str
         "sensor_range": ctx.sensor_range,
         "comm_range": ctx.comm_range,
         "t_max": ctx.t_max,
+        "dataset": ctx.dataset,
         "seed": seed,
     }
 

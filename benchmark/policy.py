@@ -34,6 +34,9 @@ class RobotContext:
     t_max: int
     rng: np.random.Generator
     """The robot's own generator, seeded from the episode: use it for every random choice."""
+    dataset: str | None = None
+    """The frozen dataset's id (e.g. ``usar-v1``), so a trained method can take the weights it
+    trained for that track; None for an episode from no dataset."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -47,7 +47,7 @@ from benchmark.records import (
     write_provenance,
 )
 from benchmark.schedule import EpisodeKey
-from benchmark.submission import Submission, load_factory, load_submission
+from benchmark.submission import MANIFEST_NAME, Submission, load_factory, load_submission
 from benchmark.watchdog import DecisionTimer
 
 SYNC_EVERY_S = 0.5
@@ -436,6 +436,7 @@ def run_submission(
         except ImportError:
             raise RunError("--executor ray needs Ray: pip install -e '.[ray]'") from None
     sub = load_submission(folder)
+    sub.manifest.check_dataset(options.dataset, folder / MANIFEST_NAME)
     ds = load_dataset(options.dataset)
     ds.verify_files()  # a tampered dataset is refused before any episode runs
     keys = select_keys(ds, options)

@@ -122,6 +122,7 @@ class Entry(_Strict):
     code: str | None
     trained: bool
     trained_on: str | None
+    """The split its weights for this entry's dataset learned from."""
     dataset: str
     split: str
     record: str
@@ -343,7 +344,7 @@ def _entry(check: RecordCheck, root: Path, arrays: dict) -> Entry:
     m = p.submission.manifest
     return Entry(
         name=name, version=m.version, description=m.description, authors=list(m.authors),
-        paper=m.paper, code=m.code, trained=m.trained, trained_on=m.trained_on,
+        paper=m.paper, code=m.code, trained=m.trained, trained_on=m.training_split(dataset),
         dataset=dataset, split=p.options.split, record=_relative(check.folder, root),
         code_sha256=p.submission.code_sha256, dataset_manifest_sha256=p.dataset.manifest_sha256,
         protocol_version=p.protocol_version, package_version=p.package_version,

@@ -15,7 +15,7 @@ import types
 from dataclasses import dataclass
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from benchmark.policy import PolicyFactory
 from benchmark.validation import format_errors
@@ -49,10 +49,47 @@ class SubmissionManifest(BaseModel):
     """``module:factory``: a module inside the folder and its ``make_policy(ctx)`` callable."""
     trained: bool = False
     """Whether the method learned anything from data."""
-    trained_on: str | None = None
-    """Dataset and split it was trained on, e.g. ``usar-v1/train``; never a test split."""
+    trained_on: str | dict[str, str] | None = None
+    """What it learned from, never a test split: a dataset and split (``usar-v1/train``), or,
+    for a method with weights per track, a table from each dataset it runs on to the split its
+    weights for that dataset learned from (``"large-v1" = "floorplan-v1/train"``). With a table,
+    it runs on those datasets only."""
     files: dict[str, str] = Field(default_factory=dict)
     """Extra files it needs (weights), relative path -> sha256."""
+
+    @field_validator("trained_on")
+    @classmethod
+    def _training_splits(cls, value: str | dict[str, str] | None) -> str | dict[str, str] | None:
+        splits = value.values() if isinstance(value, dict) else [] if value is None else [value]
+        for split in splits:
+            if not re.fullmatch(r"[^/\s]+/[^/\s]+", split):
+                raise ValueError(f"{split!r} is not DATASET/SPLIT, e.g. 'usar-v1/train'")
+            if split.endswith("/test"):
+                raise ValueError(f"{split!r} is a test split: a method never learns from one")
+        return value
+
+    def training_split(self, dataset: str) -> str | None:
+        """The split its weights for ``dataset`` learned from (None: not trained, or no
+        weights for that dataset)."""
+        if isinstance(self.trained_on, dict):
+            return self.trained_on.get(dataset)
+        return self.trained_on
+
+    def meant_for(self, dataset: str) -> bool:
+        """Whether it is meant to run on ``dataset``: untrained, or trained for it."""
+        if not self.trained:
+            return True
+        if isinstance(self.trained_on, dict):
+            return dataset in self.trained_on
+        return (self.trained_on or "").startswith(f"{dataset}/")
+
+    def check_dataset(self, dataset: str, where: Path) -> None:
+        """Refuse a dataset a per-track ``trained_on`` table has no weights for."""
+        if isinstance(self.trained_on, dict) and dataset not in self.trained_on:
+            raise SubmissionError(
+                f"{where}: field 'trained_on' has weights for {', '.join(self.trained_on)}; "
+                f"none for dataset {dataset!r}"
+            )
 
 
 @dataclass(frozen=True)

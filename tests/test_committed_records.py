@@ -24,17 +24,17 @@ def test_every_bundled_baseline_has_a_full_test_record() -> None:
     assert set(baselines) <= recorded, f"no usar-v1 test record for {set(baselines) - recorded}"
 
 
-def test_every_untrained_baseline_has_a_full_floorplan_record() -> None:
+def test_every_baseline_meant_for_floorplan_has_a_full_floorplan_record() -> None:
     from benchmark.submission import read_manifest
 
-    # Trained methods bring weights per track (their README says which); the rest run anywhere.
-    untrained = {
+    # Trained methods bring weights per track (trained_on says which); the rest run anywhere.
+    meant = {
         p.parent.name
         for p in (PACKAGE_ROOT / "baselines").glob("*/submission.toml")
-        if not read_manifest(p.parent).trained
+        if read_manifest(p.parent).meant_for("floorplan-v1")
     }
     recorded = {p.parents[1].name for p in RECORDS if p.name == "floorplan-v1-test"}
-    assert untrained <= recorded, f"no floorplan-v1 test record for {untrained - recorded}"
+    assert meant <= recorded, f"no floorplan-v1 test record for {meant - recorded}"
 
 
 @pytest.mark.parametrize("record", RECORDS, ids=[str(p.relative_to(PACKAGE_ROOT)) for p in RECORDS])

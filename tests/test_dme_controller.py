@@ -136,7 +136,7 @@ def test_inputs_are_normalised_planes_not_raw_cell_codes() -> None:
 
 def test_the_lstm_starts_from_the_same_state_on_every_forward_pass() -> None:
     g = torch.Generator().manual_seed(3)
-    actor = Actor((20, 20), n_extras(3, True), 32)
+    actor = Actor(n_extras(3, True), 32)
     initialise(actor, g)
     frames = torch.randint(-1, 3, (4, HISTORY, 20, 20), generator=g).to(torch.int8)
     extras = torch.rand((4, n_extras(3, True)), generator=g)
@@ -148,7 +148,7 @@ def test_the_lstm_starts_from_the_same_state_on_every_forward_pass() -> None:
 
 def test_initial_weights_come_from_the_generator_passed_in() -> None:
     def weights(seed: int) -> list[torch.Tensor]:
-        actor = Actor((20, 20), 6, 16)
+        actor = Actor(6, 16)
         initialise(actor, torch.Generator().manual_seed(seed))
         return [p.detach().clone() for p in actor.parameters()]
 

@@ -31,6 +31,11 @@ SMALL = TrainingConfig(
 )  # fmt: skip
 
 
+def _unwrapped(output: str) -> str:
+    """Console output with rich's line wrapping undone."""
+    return " ".join(output.split())
+
+
 def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -93,24 +98,26 @@ def test_smoke_a_few_episodes_of_training_then_evaluation_as_a_submission(tmp_pa
     sub = tmp_path / "dme_drl"
     shutil.copytree(ROOT / "baselines" / "dme_drl", sub,
                     ignore=shutil.ignore_patterns("training", "__pycache__"))  # fmt: skip
-    (sub / "training.toml").write_text(
+    track = sub / "usar-v1"
+    (track / "training.toml").write_text(
         "episodes = 2\nwarmup_episodes = 1\nbatch_size = 8\nupdate_every = 2\n"
         "lstm_hidden = 16\ncritic_hidden = 32\n"
     )
-    result = CliRunner().invoke(app, ["train", str(sub), "--seed", "0",
+    result = CliRunner().invoke(app, ["train", str(sub), "--dataset", "usar-v1", "--seed", "0",
                                       "--out", str(tmp_path / "cli"), "--ship"])  # fmt: skip
     assert result.exit_code == 0, result.output
     assert (tmp_path / "cli" / "learning_curve.png").stat().st_size > 0
+    assert (track / "training" / "log.csv").read_bytes() == (tmp_path / "cli" / LOG_NAME).read_bytes()
     shipped = load_submission(sub)  # the manifest's sha256 was updated, or this would fail
-    assert shipped.manifest.files[WEIGHTS_NAME] == _digest(sub / WEIGHTS_NAME)
-    _, actors = load_weights(sub / WEIGHTS_NAME)
+    assert shipped.manifest.files[f"usar-v1/{WEIGHTS_NAME}"] == _digest(track / WEIGHTS_NAME)
+    _, actors = load_weights(track / WEIGHTS_NAME)
     ds = load_dataset("usar-v1")
     key = ds.episode_keys("test")[0]
     metrics = episode_metrics(run_episode(shipped.factory, ds.episode(key)).trajectory, ds.rules)
     assert metrics.steps > 0
     with (tmp_path / "cli" / LOG_NAME).open() as f:
         assert len(list(csv.DictReader(f))) == 2
-    report = compare(sub / WEIGHTS_NAME, maps=1)
+    report = compare(track / WEIGHTS_NAME, maps=1)
     assert report.episodes == 16 and len(report.comparisons) == 2
     assert np.isfinite(report.trained_steps.mean)
     assert len(actors) == ds.rules.n_robots
@@ -126,16 +133,39 @@ def test_the_shipped_policy_plays_the_shipped_weights(tmp_path: Path) -> None:
     # The same code with other weights decides otherwise.
     copy = tmp_path / "dme_drl"
     shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("__pycache__"))
-    blob = torch.load(copy / WEIGHTS_NAME, weights_only=True)
+    weights = copy / "usar-v1" / WEIGHTS_NAME
+    blob = torch.load(weights, weights_only=True)
     for state in blob["actors"]:
         for name in state:
             state[name] = torch.zeros_like(state[name]) if "head" in name else state[name]
-    torch.save(blob, copy / WEIGHTS_NAME)
+    torch.save(blob, weights)
     text = (copy / "submission.toml").read_text()
-    old = sub.manifest.files[WEIGHTS_NAME]
-    (copy / "submission.toml").write_text(text.replace(old, _digest(copy / WEIGHTS_NAME)))
+    old = sub.manifest.files[f"usar-v1/{WEIGHTS_NAME}"]
+    (copy / "submission.toml").write_text(text.replace(old, _digest(weights)))
     other = load_submission(copy)
     assert run_episode(other.factory, ds.episode(key)).trajectory.digest() != shipped
+
+
+def test_the_shipped_policy_takes_each_datasets_weights_and_refuses_other_datasets() -> None:
+    from benchmark.dme_drl.acting import track_weights
+    from benchmark.policy import RobotContext
+
+    folder = ROOT / "baselines" / "dme_drl"
+    sub = load_submission(folder)
+    assert isinstance(sub.manifest.trained_on, dict) and "usar-v1" in sub.manifest.trained_on
+    for dataset, split in sub.manifest.trained_on.items():
+        track = split.split("/")[0]
+        weights = track_weights(folder, dataset)
+        assert weights == folder / track / WEIGHTS_NAME
+        assert load_weights(weights)[0]["dataset"] == track  # the table tells the truth
+        assert f"{track}/{WEIGHTS_NAME}" in sub.manifest.files  # and the weights are hashed
+    for dataset in ("mine-v1", None):
+        ctx = RobotContext(0, 3, (20, 20), 4, 4, 300, np.random.default_rng(0), dataset)
+        with pytest.raises(ValueError, match=f"'trained_on' has no weights for dataset {dataset!r}"):
+            sub.factory(ctx)
+    ctx = RobotContext(0, 2, (20, 20), 4, 4, 300, np.random.default_rng(0), "usar-v1")
+    with pytest.raises(ValueError, match="trained for teams of 3 robots, not 2"):
+        sub.factory(ctx)
 
 
 def test_train_command_errors_are_clear_and_exit_non_zero(tmp_path: Path) -> None:
@@ -146,7 +176,14 @@ def test_train_command_errors_are_clear_and_exit_non_zero(tmp_path: Path) -> Non
     result = runner.invoke(app, ["train", str(ROOT / "baselines" / "dme_drl"), "--resume",
                                  "--out", str(tmp_path / "y"), "--device", "tpu"])  # fmt: skip
     assert result.exit_code == 2 and "--device" in result.output
-    assert not (tmp_path / "x").exists()
+    # A submission that trains per track says which tracks there are.
+    result = runner.invoke(app, ["train", str(ROOT / "baselines" / "dme_drl"),
+                                 "--out", str(tmp_path / "z")])  # fmt: skip
+    assert result.exit_code == 2 and "--dataset floorplan-v1 or usar-v1" in _unwrapped(result.output)
+    result = runner.invoke(app, ["train", str(ROOT / "baselines" / "dme_drl"), "--dataset",
+                                 "large-v1", "--out", str(tmp_path / "z")])  # fmt: skip
+    assert result.exit_code == 2 and "large-v1/training.toml: missing" in _unwrapped(result.output)
+    assert not any((tmp_path / d).exists() for d in "xyz")
 
 
 def test_training_configuration_errors_name_the_file_and_field(tmp_path: Path) -> None:
@@ -158,7 +195,8 @@ def test_training_configuration_errors_name_the_file_and_field(tmp_path: Path) -
     (tmp_path / "training.toml").write_text("split = 'test'\n")
     with pytest.raises(TrainingConfigError, match="field 'split'"):
         load_config(tmp_path)
-    assert load_config(ROOT / "baselines" / "dme_drl").dataset == "usar-v1"
+    for track in ("usar-v1", "floorplan-v1"):
+        assert load_config(ROOT / "baselines" / "dme_drl" / track).dataset == track
 
 
 def test_a_tensorboard_log_is_written_when_asked(tmp_path: Path) -> None:

@@ -204,6 +204,33 @@ def test_isolated_and_in_process_runs_are_identical() -> None:
     assert remote.trajectory.digest() == local.trajectory.digest()
 
 
+def test_a_policy_is_told_its_dataset_in_process_and_isolated(tmp_path: Path) -> None:
+    """Trained methods choose their weights by ``ctx.dataset``: it must reach them both ways."""
+    import dataclasses
+
+    (tmp_path / "policy.py").write_text(
+        "from benchmark.policy import Action\n"
+        "class Told:\n"
+        "    def __init__(self, dataset):\n"
+        "        self.move = 1 if dataset == 'usar-v1' else 0\n"
+        "    def act(self, obs):\n"
+        "        return Action(move=self.move)\n"
+        "def make_policy(ctx):\n"
+        "    return Told(ctx.dataset)\n"
+    )
+    from benchmark.submission import load_factory
+
+    factory = load_factory(tmp_path, "policy:make_policy")
+    told = dataclasses.replace(small_spec(t_max=5), dataset="usar-v1")
+    local = run_episode(factory, told)
+    untold = run_episode(factory, small_spec(t_max=5))
+    assert local.trajectory.digest() != untold.trajectory.digest()
+    with IsolatedRunner(tmp_path, "policy:make_policy") as runner:
+        remote = runner.run(told)
+    assert remote.error is None
+    assert remote.trajectory.digest() == local.trajectory.digest()
+
+
 def test_isolated_policy_that_hangs_is_stopped(tmp_path: Path) -> None:
     (tmp_path / "policy.py").write_text(
         "import time\n"

@@ -99,6 +99,23 @@ BAD_SUBMISSIONS: dict[str, tuple[dict, list[str]]] = {
         {"policy": "raise RuntimeError('broken at import')\n"},
         ["field 'entry_point'", "importing it raised RuntimeError('broken at import')"],
     ),
+    "trained on a test split": (
+        {"trained": True, "trained_on": "usar-v1/test"},
+        ["submission.toml: field 'trained_on'", "'usar-v1/test' is a test split"],
+    ),
+    "a table trained on a test split": (
+        {"trained": True, "trained_on": {"usar-v1": "usar-v1/train", "large-v1": "large-v1/test"}},
+        ["submission.toml: field 'trained_on'", "'large-v1/test' is a test split"],
+    ),
+    "trained_on not a split": (
+        {"trained": True, "trained_on": "usar-v1"},
+        ["field 'trained_on'", "'usar-v1' is not DATASET/SPLIT"],
+    ),
+    "no weights for the dataset": (
+        {"trained": True, "trained_on": {"floorplan-v1": "floorplan-v1/train"}},
+        ["submission.toml: field 'trained_on' has weights for floorplan-v1; none for dataset "
+         "'usar-v1'"],
+    ),
     "weights missing": (
         {"files": {"weights.bin": WEIGHTS_SHA}},
         ["submission.toml: field 'files.weights.bin': file is missing"],

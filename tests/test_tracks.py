@@ -146,6 +146,11 @@ def test_a_dataset_of_several_kinds_and_shapes_builds_and_verifies(tmp_path: Pat
     assert ds.episode(ds.episode_keys("test")[-1]).starts == corner_starts(14, 16, "bottom-right")
     with pytest.raises(DatasetError, match=r"several shapes \(9x7, 14x16\)"):
         _ = ds.manifest.generator.shape
+    # Training needs one shape (fixed observation spaces): the env says so, naming the dataset.
+    from benchmark.envs import ExplorationEnv
+
+    with pytest.raises(DatasetError, match=r"mixed-v1: ExplorationEnv needs maps of one shape"):
+        ExplorationEnv(ds)
 
 
 def test_map_metadata_is_checked_by_how_the_map_was_made(tmp_path: Path) -> None:
@@ -206,8 +211,8 @@ DATASETS = [d for d in list_datasets() if d != "usar-v1"]
 @pytest.mark.parametrize("folder", BASELINES, ids=[p.name for p in BASELINES])
 def test_every_baseline_plays_every_track(folder: Path, dataset: str) -> None:
     manifest = read_manifest(folder)
-    if manifest.trained and not (manifest.trained_on or "").startswith(f"{dataset}/"):
-        pytest.skip(f"{manifest.name} is trained on {manifest.trained_on}, weights per track")
+    if not manifest.meant_for(dataset):
+        pytest.skip(f"{manifest.name} has no weights for {dataset} (trained_on)")
     sub = load_submission(folder)
     ds = load_dataset(dataset)
     sizes = [ds.map("test", i).size for i in range(ds.split_size("test"))]

@@ -228,6 +228,7 @@ class Dataset:
             sight=sight.copy(),
             schedule_digest=self.schedule_digest(key) if frozen else None,
             label=self.schedule_id(key) if frozen else f"{key} (fresh schedule)",
+            dataset=self.manifest.id,
         )
 
     # -------------------------------------------------------------------------------- verify

@@ -1,9 +1,12 @@
 """DME-DRL as benchmark policies: robots whose directions come from actors (their best allowed
-direction) or, as a control, from the robot's own generator."""
+direction) or, as a control, from the robot's own generator; and a submission's shipped weights
+chosen per dataset."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import cache
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -11,7 +14,9 @@ import torch
 from benchmark.dme_drl.controller import DMEController
 from benchmark.dme_drl.features import DecisionInputs
 from benchmark.dme_drl.model import Actor, decision_logits
+from benchmark.dme_drl.weights import WEIGHTS_NAME, load_weights
 from benchmark.policy import Action, Observation, PolicyFactory, RobotContext
+from benchmark.submission import MANIFEST_NAME, read_manifest
 
 
 def best_direction(actor: Actor, inputs: DecisionInputs) -> int:
@@ -50,5 +55,41 @@ def random_direction_factory(distance_inputs: bool) -> PolicyFactory:
         return DMERobot(
             ctx.shape, lambda inputs: int(rng.choice(np.flatnonzero(inputs.mask))), distance_inputs
         )
+
+    return make
+
+
+def track_weights(folder: Path, dataset: str | None) -> Path:
+    """The weights a submission uses on ``dataset``: ``TRACK/weights.pt``, where TRACK is the
+    dataset of the split its ``trained_on`` table names for ``dataset``."""
+    trained_on = read_manifest(folder).trained_on
+    table = trained_on if isinstance(trained_on, dict) else {}
+    split = table.get(dataset) if dataset else None
+    if split is None:
+        raise ValueError(
+            f"{folder / MANIFEST_NAME}: field 'trained_on' has no weights for dataset "
+            f"{dataset!r} (it has: {', '.join(table) or 'no table of datasets'})"
+        )
+    return folder / split.split("/")[0] / WEIGHTS_NAME
+
+
+@cache
+def _shipped(weights: Path) -> tuple[dict, list[Actor]]:
+    torch.set_num_threads(1)  # one small decision at a time: more threads only add overhead
+    return load_weights(weights)
+
+
+def shipped_factory(folder: Path) -> PolicyFactory:
+    """Robots of a submission that ships weights per track: each episode's robots follow the
+    actors trained for its dataset (``RobotContext.dataset``)."""
+
+    def make(ctx: RobotContext) -> DMERobot:
+        weights = track_weights(folder, ctx.dataset)
+        meta, actors = _shipped(weights)
+        if meta["n_robots"] != ctx.n_robots:
+            raise ValueError(
+                f"{weights}: trained for teams of {meta['n_robots']} robots, not {ctx.n_robots}"
+            )
+        return actor_factory(actors, bool(meta["distance_inputs"]))(ctx)
 
     return make

@@ -53,23 +53,23 @@ class Report:
         return all(c.steps_vs.difference.high < 0 for c in self.comparisons)
 
 
-def compare(weights: Path, dataset: str = "usar-v1", maps: int = 20, seed: int = 0,
+def compare(weights: Path, dataset: str | None = None, maps: int = 20, seed: int = 0,
             progress: Callable[[int, int], None] | None = None) -> Report:  # fmt: skip
-    """Play ``maps`` training maps (spread over the split) with every condition, start and the
-    first frozen replicate, by each policy, and compare."""
-    ds = load_dataset(dataset)
+    """Play ``maps`` training maps of ``dataset`` (default: the one the weights trained on),
+    spread over the split, with every condition, start and the first frozen replicate, by each
+    policy, and compare."""
+    meta, trained = load_weights(weights)
+    ds = load_dataset(dataset or str(meta["dataset"]))
     n_train = ds.split_size("train")
     chosen = sorted({round(i * n_train / maps) for i in range(maps)})
     keys = [k for k in ds.episode_keys("train") if k.map_index in chosen and k.replicate == 0]
-    meta, trained = load_weights(weights)
     distance_inputs = bool(meta["distance_inputs"])
-    shape = (int(meta["shape"][0]), int(meta["shape"][1]))
     n = int(meta["n_robots"])
     generator = torch.Generator()
     generator.manual_seed(seed)
     untrained = []
     for _ in range(n):
-        actor = Actor(shape, n_extras(n, distance_inputs), int(meta["lstm_hidden"]))
+        actor = Actor(n_extras(n, distance_inputs), int(meta["lstm_hidden"]))
         initialise(actor, generator)
         untrained.append(actor.eval())
     factories = {

@@ -60,7 +60,6 @@ class MADDPG:
     def __init__(
         self,
         config: TrainingConfig,
-        shape: tuple[int, int],
         n_robots: int,
         n_extras: int,
         generator: torch.Generator,
@@ -70,8 +69,8 @@ class MADDPG:
         self.actors: list[Actor] = []
         self.critics: list[Critic] = []
         for _ in range(n_robots):
-            actor = Actor(shape, n_extras, config.lstm_hidden)
-            critic = Critic(shape, n_robots, n_extras, config.critic_hidden)
+            actor = Actor(n_extras, config.lstm_hidden)
+            critic = Critic(n_robots, n_extras, config.critic_hidden)
             initialise(actor, generator)
             initialise(critic, generator)
             self.actors.append(actor.to(self.device))

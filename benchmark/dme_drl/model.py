@@ -8,7 +8,9 @@ Original conv stack on 100x100: Conv2d(1, 16, 8, stride 4), ReLU, Conv2d(16, 32,
 ReLU (feature maps 24x24, then 11x11). Here both kernels and strides are halved where that stays
 meaningful: Conv2d(3, 16, 4, stride 2), ReLU, Conv2d(16, 32, 3, stride 2), ReLU, which on 20x20
 gives 9x9 then 4x4 maps, each final cell seeing 10x10 cells (half the map; the original's saw
-36x36, a third). The LSTM's hidden size is a parameter (original 256).
+36x36, a third). Larger maps' final feature maps are averaged down to that 4x4 grid
+(``POOLED``), so one network takes any map size: on 40x40 each pooled cell averages about 2x2
+conv cells, on 200x200 about 12x12. The LSTM's hidden size is a parameter (original 256).
 
 Critic (one per robot, training only): every robot's latest frame as input planes, the same conv
 shape, then an MLP over the conv features, every robot's extras and every robot's one-hot action.
@@ -25,6 +27,12 @@ from torch import nn
 from benchmark.dme_drl.features import PLANES, SELF, DecisionInputs
 from benchmark.dme_drl.sectors import N_DIRECTIONS
 
+POOLED = (4, 4)
+"""Every map's conv features are averaged down to this grid: the 20x20 maps' own size there, so
+pooling changes nothing on them, and larger maps need no larger network."""
+
+CONV_FEATURES = 32 * POOLED[0] * POOLED[1]
+
 
 def conv_stack(in_planes: int) -> nn.Sequential:
     return nn.Sequential(
@@ -32,13 +40,9 @@ def conv_stack(in_planes: int) -> nn.Sequential:
         nn.ReLU(),
         nn.Conv2d(16, 32, 3, stride=2),
         nn.ReLU(),
+        nn.AdaptiveAvgPool2d(POOLED),
         nn.Flatten(),
     )
-
-
-def conv_size(shape: tuple[int, int]) -> int:
-    h, w = ((s - 4) // 2 + 1 for s in shape)
-    return 32 * ((h - 3) // 2 + 1) * ((w - 3) // 2 + 1)
 
 
 def to_planes(frames: torch.Tensor) -> torch.Tensor:
@@ -60,10 +64,10 @@ def decision_logits(actor: Actor, inputs: DecisionInputs, device: str | torch.de
 
 
 class Actor(nn.Module):
-    def __init__(self, shape: tuple[int, int], n_extras: int, hidden: int) -> None:
+    def __init__(self, n_extras: int, hidden: int) -> None:
         super().__init__()
         self.conv = conv_stack(PLANES)
-        self.lstm = nn.LSTM(conv_size(shape), hidden, batch_first=True)
+        self.lstm = nn.LSTM(CONV_FEATURES, hidden, batch_first=True)
         self.head = nn.Linear(hidden + n_extras, N_DIRECTIONS)
 
     def forward(self, frames: torch.Tensor, extras: torch.Tensor) -> torch.Tensor:
@@ -75,10 +79,10 @@ class Actor(nn.Module):
 
 
 class Critic(nn.Module):
-    def __init__(self, shape: tuple[int, int], n_robots: int, n_extras: int, hidden: int) -> None:
+    def __init__(self, n_robots: int, n_extras: int, hidden: int) -> None:
         super().__init__()
         self.conv = conv_stack(n_robots * PLANES)
-        inputs = conv_size(shape) + n_robots * (n_extras + N_DIRECTIONS)
+        inputs = CONV_FEATURES + n_robots * (n_extras + N_DIRECTIONS)
         self.mlp = nn.Sequential(
             nn.Linear(inputs, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
             nn.Linear(hidden, 1),

@@ -30,12 +30,11 @@ from benchmark.dme_drl.features import HISTORY, DecisionInputs
 from benchmark.dme_drl.maddpg import MADDPG
 from benchmark.dme_drl.replay import ReplayBuffer
 from benchmark.dme_drl.sectors import N_DIRECTIONS
-from benchmark.dme_drl.weights import save_weights
+from benchmark.dme_drl.weights import WEIGHTS_NAME, save_weights
 from benchmark.envs import ExplorationEnv
 
 LOG_NAME = "log.csv"
 CHECKPOINT = "checkpoint"
-WEIGHTS_NAME = "weights.pt"
 LOG_FIELDS = ("episode", "map", "condition", "start", "steps", "completed", "coverage",
               "team_reward", "distance", "decisions", "transitions", "updates",
               "actor_loss", "critic_loss")  # fmt: skip
@@ -98,7 +97,7 @@ class Trainer:
         self.noise = _torch_generator(noise)
         self.replay_rng = np.random.default_rng(replay)
         self.episode_seeds = episodes
-        self.agent = MADDPG(config, self.shape, self.n, self.n_extras, self.torch_init, device)
+        self.agent = MADDPG(config, self.n, self.n_extras, self.torch_init, device)
         self.buffer = ReplayBuffer(config.replay_capacity, self.n, self.shape, self.n_extras)
         self.episode = 0
         self.transitions = 0

@@ -11,6 +11,9 @@ from benchmark.dme_drl.config import TrainingConfig
 from benchmark.dme_drl.controller import n_extras
 from benchmark.dme_drl.model import Actor
 
+WEIGHTS_NAME = "weights.pt"
+"""What a training run writes and a submission ships, per track."""
+
 
 def save_weights(path: Path, actors: list[Actor], config: TrainingConfig,
                  shape: tuple[int, int], n_robots: int) -> None:  # fmt: skip
@@ -36,11 +39,10 @@ def load_weights(path: Path) -> tuple[dict[str, Any], list[Actor]]:
     try:
         blob = torch.load(path, weights_only=True, map_location="cpu")
         meta = blob["meta"]
-        shape = (int(meta["shape"][0]), int(meta["shape"][1]))
         extras = n_extras(int(meta["n_robots"]), bool(meta["distance_inputs"]))
         actors = []
         for state in blob["actors"]:
-            actor = Actor(shape, extras, int(meta["lstm_hidden"]))
+            actor = Actor(extras, int(meta["lstm_hidden"]))
             actor.load_state_dict(state)
             actors.append(actor.eval())
     except (RuntimeError, KeyError, TypeError, ValueError, EOFError) as exc:
