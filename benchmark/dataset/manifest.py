@@ -47,47 +47,6 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, use_attribute_docstrings=True)
 
 
-class GeneratorSpec(_Model):
-    """How the maps are drawn: :func:`benchmark.maps.generate_cluttered`, one stream per map."""
-
-    name: Literal["usar-cluttered"]
-    """Generator: uniformly random clutter, valid by rejection (``benchmark.maps``)."""
-    seed: int = Field(ge=0)
-    """Dataset seed: map streams and every failure schedule and policy seed derive from it."""
-    shape: tuple[int, int]
-    """Map size (height, width), in cells."""
-    density_range: tuple[float, float]
-    """Obstacle density is drawn uniformly from [low, high) for each map draw."""
-    n_train: int = Field(ge=0)
-    """Number of training maps."""
-    n_test: int = Field(ge=0)
-    """Number of test maps."""
-    max_tries: int = Field(default=1000, ge=1)
-    """Draws the generator may reject (invalid maps) before it gives up on one map."""
-
-    @field_validator("shape")
-    @classmethod
-    def _shape_positive(cls, v: tuple[int, int]) -> tuple[int, int]:
-        if min(v) < 2:
-            raise ValueError("a map is at least 2x2 cells")
-        return v
-
-    @field_validator("density_range")
-    @classmethod
-    def _density_ordered(cls, v: tuple[float, float]) -> tuple[float, float]:
-        if not 0.0 <= v[0] <= v[1] < 1.0:
-            raise ValueError("expected 0 <= low <= high < 1")
-        return v
-
-    @property
-    def parts(self) -> tuple[MapPart, ...]:
-        return (self,)
-
-    def describe(self) -> str:
-        low, high = self.density_range
-        return f"{self.name}, {_size(self.shape)}, density [{low:.2f}, {high:.2f})"
-
-
 def _size(shape: tuple[int, int]) -> str:
     return f"{shape[0]}x{shape[1]}"
 
@@ -110,6 +69,43 @@ def _check_density(v: tuple[float, float]) -> tuple[float, float]:
     if not 0.0 <= v[0] <= v[1] < 1.0:
         raise ValueError("expected 0 <= low <= high < 1")
     return v
+
+
+class GeneratorSpec(_Model):
+    """How the maps are drawn: :func:`benchmark.maps.generate_cluttered`, one stream per map."""
+
+    name: Literal["usar-cluttered"]
+    """Generator: uniformly random clutter, valid by rejection (``benchmark.maps``)."""
+    seed: int = Field(ge=0)
+    """Dataset seed: map streams and every failure schedule and policy seed derive from it."""
+    shape: tuple[int, int]
+    """Map size (height, width), in cells."""
+    density_range: tuple[float, float]
+    """Obstacle density is drawn uniformly from [low, high) for each map draw."""
+    n_train: int = Field(ge=0)
+    """Number of training maps."""
+    n_test: int = Field(ge=0)
+    """Number of test maps."""
+    max_tries: int = Field(default=1000, ge=1)
+    """Draws the generator may reject (invalid maps) before it gives up on one map."""
+
+    @field_validator("shape")
+    @classmethod
+    def _shape_positive(cls, v: tuple[int, int]) -> tuple[int, int]:
+        return _check_shape(v)
+
+    @field_validator("density_range")
+    @classmethod
+    def _density_ordered(cls, v: tuple[float, float]) -> tuple[float, float]:
+        return _check_density(v)
+
+    @property
+    def parts(self) -> tuple[MapPart, ...]:
+        return (self,)
+
+    def describe(self) -> str:
+        low, high = self.density_range
+        return f"{self.name}, {_size(self.shape)}, density [{low:.2f}, {high:.2f})"
 
 
 class ClutteredPart(_Model):
