@@ -9,7 +9,7 @@ import numpy as np
 
 from benchmark import kernels
 from benchmark.geometry import interior_table, offsets
-from benchmark.policy import Cell
+from benchmark.policy import Cell, Observation
 
 
 def _flat(local_map: np.ndarray) -> np.ndarray:
@@ -29,6 +29,17 @@ def nearest_frontier(local_map: np.ndarray, source: Cell) -> Cell | None:
 def is_frontier(local_map: np.ndarray, cell: Cell) -> bool:
     h, w = local_map.shape
     return bool(kernels.is_frontier(_flat(local_map), h, w, cell[0] * w + cell[1]))
+
+
+def target_spent(target: Cell | None, obs: Observation) -> bool:
+    """Whether a robot holding frontier ``target`` must pick another: it has none, has reached
+    it, was told it is unreachable, or it is no longer a frontier of the robot's map."""
+    return (
+        target is None
+        or target == obs.position
+        or obs.goal_unreachable
+        or not is_frontier(obs.local_map, target)
+    )
 
 
 def frontier_mask(local_map: np.ndarray) -> np.ndarray:

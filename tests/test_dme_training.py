@@ -107,7 +107,8 @@ def test_smoke_a_few_episodes_of_training_then_evaluation_as_a_submission(tmp_pa
                                       "--out", str(tmp_path / "cli"), "--ship"])  # fmt: skip
     assert result.exit_code == 0, result.output
     assert (tmp_path / "cli" / "learning_curve.png").stat().st_size > 0
-    assert (track / "training" / "log.csv").read_bytes() == (tmp_path / "cli" / LOG_NAME).read_bytes()
+    shipped_log = (track / "training" / "log.csv").read_bytes()
+    assert shipped_log == (tmp_path / "cli" / LOG_NAME).read_bytes()
     shipped = load_submission(sub)  # the manifest's sha256 was updated, or this would fail
     assert shipped.manifest.files[f"usar-v1/{WEIGHTS_NAME}"] == _digest(track / WEIGHTS_NAME)
     _, actors = load_weights(track / WEIGHTS_NAME)
@@ -161,7 +162,7 @@ def test_the_shipped_policy_takes_each_datasets_weights_and_refuses_other_datase
         assert f"{track}/{WEIGHTS_NAME}" in sub.manifest.files  # and the weights are hashed
     for dataset in ("mine-v1", None):
         ctx = RobotContext(0, 3, (20, 20), 4, 4, 300, np.random.default_rng(0), dataset)
-        with pytest.raises(ValueError, match=f"'trained_on' has no weights for dataset {dataset!r}"):
+        with pytest.raises(ValueError, match=f"has no weights for dataset {dataset!r}"):
             sub.factory(ctx)
     ctx = RobotContext(0, 2, (20, 20), 4, 4, 300, np.random.default_rng(0), "usar-v1")
     with pytest.raises(ValueError, match="trained for teams of 3 robots, not 2"):
@@ -179,10 +180,12 @@ def test_train_command_errors_are_clear_and_exit_non_zero(tmp_path: Path) -> Non
     # A submission that trains per track says which tracks there are.
     result = runner.invoke(app, ["train", str(ROOT / "baselines" / "dme_drl"),
                                  "--out", str(tmp_path / "z")])  # fmt: skip
-    assert result.exit_code == 2 and "--dataset floorplan-v1 or usar-v1" in _unwrapped(result.output)
+    assert result.exit_code == 2
+    assert "--dataset floorplan-v1 or usar-v1" in _unwrapped(result.output)
     result = runner.invoke(app, ["train", str(ROOT / "baselines" / "dme_drl"), "--dataset",
                                  "large-v1", "--out", str(tmp_path / "z")])  # fmt: skip
-    assert result.exit_code == 2 and "large-v1/training.toml: missing" in _unwrapped(result.output)
+    assert result.exit_code == 2
+    assert "large-v1/training.toml: missing" in _unwrapped(result.output)
     assert not any((tmp_path / d).exists() for d in "xyz")
 
 

@@ -113,8 +113,10 @@ BAD_SUBMISSIONS: dict[str, tuple[dict, list[str]]] = {
     ),
     "no weights for the dataset": (
         {"trained": True, "trained_on": {"floorplan-v1": "floorplan-v1/train"}},
-        ["submission.toml: field 'trained_on' has weights for floorplan-v1; none for dataset "
-         "'usar-v1'"],
+        [
+            "submission.toml: field 'trained_on' has weights for floorplan-v1; none for dataset "
+            "'usar-v1'"
+        ],
     ),
     "weights missing": (
         {"files": {"weights.bin": WEIGHTS_SHA}},

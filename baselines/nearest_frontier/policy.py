@@ -7,7 +7,7 @@ being a frontier, or the simulator reports it unreachable.
 
 from __future__ import annotations
 
-from benchmark.planning import is_frontier, nearest_frontier
+from benchmark.planning import nearest_frontier, target_spent
 from benchmark.policy import Action, Cell, Observation, RobotContext
 
 
@@ -17,12 +17,7 @@ class NearestFrontier:
 
     def act(self, obs: Observation) -> Action:
         target = self.target
-        if (
-            target is None
-            or target == obs.position
-            or obs.goal_unreachable
-            or not is_frontier(obs.local_map, target)
-        ):
+        if target_spent(target, obs):
             target = self.target = nearest_frontier(obs.local_map, obs.position)
         if target is None:
             return Action.stay()

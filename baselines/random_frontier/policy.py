@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmark.planning import frontier_mask, is_frontier, path_distances
+from benchmark.planning import frontier_mask, path_distances, target_spent
 from benchmark.policy import Action, Cell, Observation, RobotContext
 
 
@@ -30,12 +30,7 @@ class RandomFrontier:
 
     def act(self, obs: Observation) -> Action:
         target = self.target
-        if (
-            target is None
-            or target == obs.position
-            or obs.goal_unreachable
-            or not is_frontier(obs.local_map, target)
-        ):
+        if target_spent(target, obs):
             target = self.target = self.pick(obs)
         return Action.stay() if target is None else Action.to(target)
 

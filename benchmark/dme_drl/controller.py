@@ -22,7 +22,7 @@ from benchmark.dme_drl.features import (
     teammate_features,
 )
 from benchmark.dme_drl.sectors import sector_targets
-from benchmark.planning import is_frontier
+from benchmark.planning import target_spent
 from benchmark.policy import Action, Cell, Observation
 
 Chooser = Callable[[DecisionInputs], int]
@@ -46,14 +46,7 @@ class DMEController:
         """The inputs of the decision taken at the latest act() call, None if it held."""
 
     def needs_decision(self, obs: Observation) -> bool:
-        target = self.target
-        return (
-            target is None
-            or target == obs.position
-            or obs.goal_unreachable
-            or not is_frontier(obs.local_map, target)
-            or not self.met.issuperset(obs.exchanged_with)
-        )
+        return target_spent(self.target, obs) or not self.met.issuperset(obs.exchanged_with)
 
     def act(self, obs: Observation) -> Action:
         self.last_inputs = None
