@@ -48,9 +48,10 @@ class ProtocolTime:
 
 def protocol_time(submission: Path, ds: Dataset) -> ProtocolTime:
     """Play every test episode of ``ds`` once with ``submission`` and time the pass."""
-    from benchmark.submission import load_submission
+    from benchmark.submission import MANIFEST_NAME, load_submission
 
     sub = load_submission(submission)
+    sub.manifest.check_dataset(ds.id, submission / MANIFEST_NAME)  # no weights there: skipped
     keys = ds.episode_keys("test")
     start = time.perf_counter()
     steps = sum(run_episode(sub.factory, ds.episode(k)).trajectory.steps for k in keys)

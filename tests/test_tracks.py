@@ -250,6 +250,11 @@ def test_speed_per_track_covers_every_map_size_and_every_episode(tmp_path: Path)
     root = str(ds.root)
     result = runner.invoke(app, ["dataset", "speed", root, "--protocol", "random_walk"])
     assert result.exit_code == 0 and "random_walk" in result.output, result.output
+    # A method with weights per track only is skipped on another dataset, saying why.
+    result = runner.invoke(app, ["dataset", "speed", root, "--protocol", "dme_drl"],
+                           env={"COLUMNS": "400"})  # fmt: skip
+    assert result.exit_code == 0
+    assert "skipped dme_drl" in result.output and "none for dataset 'mixed-v1'" in result.output
     result = runner.invoke(app, ["dataset", "speed", root, "--protocol", "nope"])
     assert result.exit_code == 1 and "no baseline 'nope'" in result.output
     png = tmp_path / "sheet.png"
