@@ -461,3 +461,21 @@ def test_markdown_escapes_and_keeps_pipes_inside_code() -> None:
     assert "<td><code>x | y</code></td><td>l</td>" in html
     assert "<li>one two</li>" in html and '<a href="https://example.org">ok</a>' in html
     assert [h.text for h in doc.headings] == ["T"]
+
+
+def test_a_method_trained_per_track_shows_each_tracks_training_split(
+    scores: Scores, inputs: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """One method scored on two datasets with weights from two training splits: the page says
+    'per track' and names each entry's split, not the first one's for all."""
+    walk = next(e for e in scores.entries if e.name == "random_walk")
+    usar = walk.model_copy(update={"trained": True, "trained_on": "usar-v1/train"})
+    other = usar.model_copy(update={"dataset": "usar-v1-copy", "trained_on": "floorplan-v1/train"})
+    entries = [e for e in scores.entries if e.name != "random_walk"] + [usar, other]
+    scores_path = tmp_path / "scores.json"
+    write_scores(scores.model_copy(update={"entries": entries}), scores_path)
+    site = build(scores_path, tmp_path / "site", inputs[1], replays_per_method=0).parent
+    text = (site / method_page("random_walk")).read_text(encoding="utf-8")
+    assert '<th scope="row">trained</th><td>yes, per track (below)</td>' in text
+    for split in ("usar-v1/train", "floorplan-v1/train"):
+        assert f'<th scope="row">trained on</th><td>{split}</td>' in text

@@ -15,7 +15,7 @@ from benchmark.dme_drl.controller import DMEController
 from benchmark.dme_drl.features import DecisionInputs
 from benchmark.dme_drl.model import Actor, decision_logits
 from benchmark.dme_drl.weights import WEIGHTS_NAME, load_weights
-from benchmark.policy import Action, Observation, PolicyFactory, RobotContext
+from benchmark.policy import Action, Observation, Policy, PolicyFactory, RobotContext
 from benchmark.submission import MANIFEST_NAME, read_manifest
 
 
@@ -83,7 +83,7 @@ def shipped_factory(folder: Path) -> PolicyFactory:
     """Robots of a submission that ships weights per track: each episode's robots follow the
     actors trained for its dataset (``RobotContext.dataset``)."""
 
-    def make(ctx: RobotContext) -> DMERobot:
+    def make(ctx: RobotContext) -> Policy:
         weights = track_weights(folder, ctx.dataset)
         meta, actors = _shipped(weights)
         if meta["n_robots"] != ctx.n_robots:
