@@ -260,9 +260,12 @@ def slow_run(mover: Path, out: Path, log: Path) -> subprocess.Popen:
     env.pop("MRE_BENCH_DATASETS", None)
     command = [sys.executable, "-m", "benchmark", "run", str(mover), "--out", str(out)]
     with log.open("wb") as sink:
+        # A shell's background job inherits an ignored SIGINT, and Python then installs no
+        # KeyboardInterrupt for it: give the run the default, as a terminal would.
         return subprocess.Popen(
             [*command, *SIXTEEN, "--workers", "2"],
             stdout=sink, stderr=subprocess.STDOUT, env=env, cwd=log.parent,
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )  # fmt: skip
 
 
