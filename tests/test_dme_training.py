@@ -156,7 +156,7 @@ def test_the_shipped_policy_takes_each_datasets_weights_and_refuses_other_datase
     assert isinstance(sub.manifest.trained_on, dict) and "usar-v1" in sub.manifest.trained_on
     for dataset, split in sub.manifest.trained_on.items():
         track = split.split("/")[0]
-        weights = track_weights(folder, dataset)
+        weights = track_weights(folder, sub.manifest.trained_on, dataset)
         assert weights == folder / track / WEIGHTS_NAME
         assert load_weights(weights)[0]["dataset"] == track  # the table tells the truth
         assert f"{track}/{WEIGHTS_NAME}" in sub.manifest.files  # and the weights are hashed

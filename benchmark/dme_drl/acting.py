@@ -4,8 +4,7 @@ chosen per dataset."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from functools import cache
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -59,11 +58,9 @@ def random_direction_factory(distance_inputs: bool) -> PolicyFactory:
     return make
 
 
-def track_weights(folder: Path, dataset: str | None) -> Path:
+def track_weights(folder: Path, table: Mapping[str, str], dataset: str | None) -> Path:
     """The weights a submission uses on ``dataset``: ``TRACK/weights.pt``, where TRACK is the
     dataset of the split its ``trained_on`` table names for ``dataset``."""
-    trained_on = read_manifest(folder).trained_on
-    table = trained_on if isinstance(trained_on, dict) else {}
     split = table.get(dataset) if dataset else None
     if split is None:
         raise ValueError(
@@ -73,19 +70,20 @@ def track_weights(folder: Path, dataset: str | None) -> Path:
     return folder / split.split("/")[0] / WEIGHTS_NAME
 
 
-@cache
-def _shipped(weights: Path) -> tuple[dict, list[Actor]]:
-    torch.set_num_threads(1)  # one small decision at a time: more threads only add overhead
-    return load_weights(weights)
-
-
 def shipped_factory(folder: Path) -> PolicyFactory:
     """Robots of a submission that ships weights per track: each episode's robots follow the
-    actors trained for its dataset (``RobotContext.dataset``)."""
+    actors trained for its dataset (``RobotContext.dataset``). The manifest is read once, and
+    each weights file loaded once, by this factory: a reloaded submission builds a new one."""
+    trained_on = read_manifest(folder).trained_on
+    table = trained_on if isinstance(trained_on, dict) else {}
+    loaded: dict[Path, tuple[dict, list[Actor]]] = {}
 
     def make(ctx: RobotContext) -> Policy:
-        weights = track_weights(folder, ctx.dataset)
-        meta, actors = _shipped(weights)
+        weights = track_weights(folder, table, ctx.dataset)
+        if weights not in loaded:
+            torch.set_num_threads(1)  # one small decision at a time: more threads only add overhead
+            loaded[weights] = load_weights(weights)
+        meta, actors = loaded[weights]
         if meta["n_robots"] != ctx.n_robots:
             raise ValueError(
                 f"{weights}: trained for teams of {meta['n_robots']} robots, not {ctx.n_robots}"
