@@ -11,14 +11,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from benchmark.episode import EpisodeResult, EpisodeSpec, play, run_episode
-from benchmark.geometry import offsets
-from benchmark.maps import from_text
-from benchmark.policy import Action, Cell, Observation, RobotContext, encode_message
-from benchmark.protocol import Condition, Rules
-from benchmark.schedule import FailureSchedule
-from benchmark.trajectory import Trajectory
-from benchmark.world import World
+from benchmark.api.geometry import offsets
+from benchmark.api.policy import Action, Cell, Observation, RobotContext, encode_message
+from benchmark.api.protocol import Condition, Rules
+from benchmark.sim.episode import EpisodeResult, EpisodeSpec, play, run_episode
+from benchmark.sim.maps import from_text
+from benchmark.sim.schedule import FailureSchedule
+from benchmark.sim.trajectory import Trajectory
+from benchmark.sim.world import World
 
 QUIET = Condition("quiet", p_comm=0.0, p_scan=0.0, p_act=0.0)
 """No failure of any kind: make_schedule then draws all-False failure arrays."""
@@ -72,7 +72,7 @@ class Scripted:
 
 
 class ScriptedTeam:
-    """A :class:`benchmark.episode.Team` of scripted policies, one script per robot."""
+    """A :class:`benchmark.sim.episode.Team` of scripted policies, one script per robot."""
 
     def __init__(self, *scripts: Sequence[Action | int]) -> None:
         self.policies = [Scripted(s) for s in scripts]

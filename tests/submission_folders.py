@@ -40,7 +40,7 @@ _TEMPLATE = '''\
 import os
 import time
 
-from benchmark.policy import Action
+from benchmark.api.policy import Action
 
 
 class Policy:

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from helpers import grid, quiet_schedule, scan_index
 
-from benchmark.policy import Action, PolicyError, check_action
-from benchmark.protocol import Rules
-from benchmark.world import World
+from benchmark.api.policy import Action, PolicyError, check_action
+from benchmark.api.protocol import Rules
+from benchmark.sim.world import World
 
 SHAPE = (5, 5)
 
@@ -68,8 +68,8 @@ def test_own_cell_is_recorded_even_if_a_schedule_fails_it() -> None:
 
 
 def test_large_clutter_fills_enclaves_and_stays_valid() -> None:
-    from benchmark.maps import check_map, free_components, generate_cluttered
-    from benchmark.protocol import START_CORNERS, corner_starts
+    from benchmark.api.protocol import START_CORNERS, corner_starts
+    from benchmark.sim.maps import check_map, free_components, generate_cluttered
 
     keep = [c for corner in START_CORNERS for c in corner_starts(60, 60, corner)]
     rng = np.random.default_rng(3)

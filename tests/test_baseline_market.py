@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 from helpers import QUIET, HandSpec, grid, quiet_schedule
 
+from benchmark.api.planning import frontier_cells, information_gain, path_distances
+from benchmark.api.policy import Action, Observation, PolicyFactory, RobotContext
+from benchmark.api.protocol import Rules
 from benchmark.dataset import load_dataset
-from benchmark.episode import run_episode
-from benchmark.metrics import episode_metrics
-from benchmark.planning import frontier_cells, information_gain, path_distances
-from benchmark.policy import Action, Observation, PolicyFactory, RobotContext
-from benchmark.protocol import Rules
-from benchmark.submission import load_submission
+from benchmark.harness.submission import load_submission
+from benchmark.sim.episode import run_episode
+from benchmark.sim.metrics import episode_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 # The policy module as the benchmark imports it (a submission folder is not an installed package).

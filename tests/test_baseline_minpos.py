@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from helpers import QUIET, HandSpec, grid, quiet_schedule, scan_index
 
+from benchmark.api.policy import Action, Cell, Observation, PolicyFactory, RobotContext
+from benchmark.api.protocol import Rules
 from benchmark.dataset import load_dataset
-from benchmark.episode import run_episode
-from benchmark.metrics import episode_metrics
-from benchmark.policy import Action, Cell, Observation, PolicyFactory, RobotContext
-from benchmark.protocol import Rules
-from benchmark.submission import load_submission
+from benchmark.harness.submission import load_submission
+from benchmark.sim.episode import run_episode
+from benchmark.sim.metrics import episode_metrics
 
 BASELINES = Path(__file__).resolve().parents[1] / "baselines"
 U, F = -1, 0

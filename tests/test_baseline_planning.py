@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from helpers import QUIET, HandSpec, grid, quiet_schedule
 
+from benchmark.api.policy import Action, Observation, RobotContext
+from benchmark.api.protocol import MOVE_NAMES, Rules
 from benchmark.dataset import load_dataset
-from benchmark.episode import run_episode
-from benchmark.metrics import episode_metrics
-from benchmark.policy import Action, Observation, RobotContext
-from benchmark.protocol import MOVE_NAMES, Rules
-from benchmark.submission import load_submission
+from benchmark.harness.submission import load_submission
+from benchmark.sim.episode import run_episode
+from benchmark.sim.metrics import episode_metrics
 
 BASELINES = Path(__file__).resolve().parents[1] / "baselines"
 W, E = MOVE_NAMES.index("W"), MOVE_NAMES.index("E")

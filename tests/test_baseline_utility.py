@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 from helpers import QUIET, HandSpec, grid, quiet_schedule
 
+from benchmark.api.geometry import line_cells
+from benchmark.api.planning import frontier_cells, nearest_frontier
+from benchmark.api.policy import Observation
+from benchmark.api.protocol import Rules
 from benchmark.dataset import load_dataset
-from benchmark.episode import EpisodeResult, run_episode
-from benchmark.geometry import line_cells
-from benchmark.metrics import episode_metrics
-from benchmark.planning import frontier_cells, nearest_frontier
-from benchmark.policy import Observation
-from benchmark.protocol import Rules
-from benchmark.submission import load_submission
-from benchmark.world import World
+from benchmark.harness.submission import load_submission
+from benchmark.sim.episode import EpisodeResult, run_episode
+from benchmark.sim.metrics import episode_metrics
+from benchmark.sim.world import World
 
 BASELINES = Path(__file__).resolve().parents[1] / "baselines"
 UTILITY = BASELINES / "utility"

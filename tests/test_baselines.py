@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 
+from benchmark.api.protocol import Rules
 from benchmark.dataset import load_dataset
-from benchmark.episode import run_episode
-from benchmark.metrics import episode_metrics
-from benchmark.protocol import Rules
-from benchmark.submission import MANIFEST_NAME, load_submission
+from benchmark.harness.submission import MANIFEST_NAME, load_submission
+from benchmark.sim.episode import run_episode
+from benchmark.sim.metrics import episode_metrics
 
 BASELINES = sorted(
     p.parent for p in (Path(__file__).resolve().parents[1] / "baselines").glob(f"*/{MANIFEST_NAME}")

@@ -27,7 +27,7 @@ from test_leaderboard import Page, built_site, site_inputs
 
 from benchmark.leaderboard import build_from_scores
 from benchmark.leaderboard.builder import method_page, slug
-from benchmark.scoring import Scores, read_scores
+from benchmark.scoring.scores import Scores, read_scores
 
 ROOT = Path(__file__).resolve().parents[1]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from benchmark.cli import app
+from benchmark.cli.app import app
 
 ROOT = Path(__file__).resolve().parents[1]
 NF = str(ROOT / "baselines" / "nearest_frontier")

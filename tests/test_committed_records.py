@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from benchmark import PACKAGE_ROOT
-from benchmark.verify import verify_run
+from benchmark.harness.verify import verify_run
 
 RECORDS = sorted(p.parent for p in (PACKAGE_ROOT / "submissions").glob("*/runs/*/provenance.json"))
 
@@ -25,7 +25,7 @@ def test_every_bundled_baseline_has_a_full_test_record() -> None:
 
 
 def test_every_baseline_meant_for_floorplan_has_a_full_floorplan_record() -> None:
-    from benchmark.submission import read_manifest
+    from benchmark.harness.submission import read_manifest
 
     # Trained methods bring weights per track (trained_on says which); the rest run anywhere.
     meant = {
@@ -45,7 +45,7 @@ def test_committed_record_verifies(record: Path) -> None:
 
 
 def test_committed_scores_are_those_of_the_committed_records() -> None:
-    from benchmark.scoring import read_scores, score
+    from benchmark.scoring.scores import read_scores, score
 
     committed = read_scores(PACKAGE_ROOT / "leaderboard" / "scores.json")
     assert committed == score(PACKAGE_ROOT / "submissions"), (

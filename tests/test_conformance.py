@@ -13,8 +13,8 @@ import typer
 from typer.testing import CliRunner
 
 from benchmark import PACKAGE_ROOT
-from benchmark.cli_check import check_command
-from benchmark.conformance import (
+from benchmark.cli.check import check_command
+from benchmark.harness.conformance import (
     DETERMINISM,
     ENTRY_POINT,
     EPISODE,
@@ -25,7 +25,7 @@ from benchmark.conformance import (
     CheckReport,
     check_submission,
 )
-from benchmark.submission import MANIFEST_NAME
+from benchmark.harness.submission import MANIFEST_NAME
 
 BASELINES = sorted(p.parent for p in (PACKAGE_ROOT / "baselines").glob(f"*/{MANIFEST_NAME}"))
 
@@ -38,7 +38,7 @@ entry_point = "policy:make_policy"
 """
 
 STAY = """\
-from benchmark.policy import Action
+from benchmark.api.policy import Action
 
 
 class Policy:
@@ -200,7 +200,7 @@ NONDETERMINISTIC = """\
 import os
 import random
 
-from benchmark.policy import Action
+from benchmark.api.policy import Action
 
 _random = random.Random(int.from_bytes(os.urandom(8), "little"))
 
@@ -232,7 +232,7 @@ def test_policy_seeded_from_the_os_fails_determinism(tmp_path: Path) -> None:
 
 
 SHARED_STATE = """\
-from benchmark.policy import Action
+from benchmark.api.policy import Action
 
 _board = {}  # one dict for the whole team in one process; one per robot when isolated
 

@@ -15,6 +15,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from benchmark.api.geometry import sight_table
+from benchmark.api.protocol import (
+    PROTOCOL_VERSION,
+    START_CORNERS,
+    USAR_CONDITIONS,
+    Rules,
+    corner_starts,
+)
 from benchmark.dataset import (
     MANIFEST_NAME,
     SPLITS,
@@ -31,16 +39,8 @@ from benchmark.dataset import (
     rebuild_and_compare,
 )
 from benchmark.dataset.generate import keep_free, map_stream, record_problems, schedule_id
-from benchmark.geometry import sight_table
-from benchmark.maps import check_map, explorable_mask, from_text, generate_cluttered, to_text
-from benchmark.protocol import (
-    PROTOCOL_VERSION,
-    START_CORNERS,
-    USAR_CONDITIONS,
-    Rules,
-    corner_starts,
-)
-from benchmark.schedule import EpisodeKey
+from benchmark.sim.maps import check_map, explorable_mask, from_text, generate_cluttered, to_text
+from benchmark.sim.schedule import EpisodeKey
 
 REPO = Path(__file__).resolve().parents[1]
 DATASETS = list_datasets()

@@ -2,17 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
 import shutil
-import sys
-import types
 from pathlib import Path
 
-import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from benchmark import cli_dataset
+from benchmark.cli import dataset as cli_dataset
 from benchmark.dataset import (
     MANIFEST_NAME,
     SPECS,
@@ -59,17 +55,7 @@ def test_show_summarises_a_split() -> None:
     assert (datasets_root() / "usar-v1/maps/train/042.txt").read_text() in result.output
 
 
-def test_show_writes_a_png(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    if importlib.util.find_spec("benchmark.render") is None:  # until benchmark/render.py lands
-        import matplotlib.image
-
-        stub = types.ModuleType("benchmark.render")
-
-        def save_map_png(grid: np.ndarray, path: Path, title: str | None = None) -> None:
-            matplotlib.image.imsave(path, 1 - np.asarray(grid, dtype=float), cmap="gray")
-
-        stub.save_map_png = save_map_png  # type: ignore[attr-defined]
-        monkeypatch.setitem(sys.modules, "benchmark.render", stub)
+def test_show_writes_a_png(tmp_path: Path) -> None:
     png = tmp_path / "map.png"
     result = invoke("show", "usar-v1", "--map", "3", "--png", str(png))
     assert result.exit_code == 0, result.output

@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmark import kernels
 from benchmark.dataset import load_dataset
-from benchmark.episode import run_episode
-from benchmark.metrics import episode_metrics, metrics_dict
-from benchmark.schedule import EpisodeKey
-from benchmark.submission import load_submission
+from benchmark.harness.submission import load_submission
+from benchmark.sim import kernels
+from benchmark.sim.episode import run_episode
+from benchmark.sim.metrics import episode_metrics, metrics_dict
+from benchmark.sim.schedule import EpisodeKey
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -126,7 +126,7 @@ def test_different_policies_meet_the_same_failures(usar, monkeypatch: pytest.Mon
 
 
 def test_a_drifted_schedule_is_refused_before_the_episode(usar) -> None:
-    from benchmark.episode import ScheduleDriftError
+    from benchmark.sim.episode import ScheduleDriftError
 
     spec = usar.episode(EpisodeKey("test", 1, 2, 0, 0))
     drifted = dataclasses.replace(spec, schedule_digest="0" * 64)

@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 import torch
 
+from benchmark.api.geometry import sight_table
+from benchmark.api.planning import is_frontier
+from benchmark.api.policy import Action, Observation, PolicyError
 from benchmark.dataset import load_dataset
 from benchmark.dme_drl.controller import DMEController, n_extras
 from benchmark.dme_drl.features import HISTORY, SELF, DecisionInputs, frame
 from benchmark.dme_drl.model import Actor, initialise, to_planes
 from benchmark.dme_drl.sectors import sector_targets
-from benchmark.envs import ExplorationEnv
-from benchmark.episode import make_world
-from benchmark.geometry import sight_table
-from benchmark.planning import is_frontier
-from benchmark.policy import Action, Observation, PolicyError
+from benchmark.envs.exploration import ExplorationEnv
+from benchmark.sim.episode import make_world
 
 
 def _obs(local: np.ndarray, position=(5, 5), step=1, exchanged=(), unreachable=False,

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from benchmark.api.planning import frontier_mask, path_distances
+from benchmark.api.protocol import MOVES
 from benchmark.dme_drl.sectors import N_DIRECTIONS, sector_of, sector_targets
-from benchmark.planning import frontier_mask, path_distances
-from benchmark.protocol import MOVES
 
 
 def test_each_move_direction_lies_in_its_own_sector() -> None:

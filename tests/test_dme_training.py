@@ -14,15 +14,15 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from benchmark.cli import app
+from benchmark.cli.app import app
 from benchmark.dataset import load_dataset
 from benchmark.dme_drl.compare import compare
 from benchmark.dme_drl.config import TrainingConfig, TrainingConfigError, load_config
 from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME, Trainer, TrainingError, train
 from benchmark.dme_drl.weights import WeightsError, load_weights
-from benchmark.episode import run_episode
-from benchmark.metrics import episode_metrics
-from benchmark.submission import load_submission
+from benchmark.harness.submission import load_submission
+from benchmark.sim.episode import run_episode
+from benchmark.sim.metrics import episode_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = TrainingConfig(
@@ -148,8 +148,8 @@ def test_the_shipped_policy_plays_the_shipped_weights(tmp_path: Path) -> None:
 
 
 def test_the_shipped_policy_takes_each_datasets_weights_and_refuses_other_datasets() -> None:
+    from benchmark.api.policy import RobotContext
     from benchmark.dme_drl.acting import track_weights
-    from benchmark.policy import RobotContext
 
     folder = ROOT / "baselines" / "dme_drl"
     sub = load_submission(folder)

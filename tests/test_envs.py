@@ -9,12 +9,12 @@ pytest.importorskip("pettingzoo")
 
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
+from benchmark.api.policy import Action, Observation, RobotContext
 from benchmark.dataset import load_dataset
-from benchmark.envs import ExplorationEnv
-from benchmark.episode import InProcessTeam, play
-from benchmark.policy import Action, Observation, RobotContext
-from benchmark.schedule import EpisodeKey
-from benchmark.world import World
+from benchmark.envs.exploration import ExplorationEnv
+from benchmark.sim.episode import InProcessTeam, play
+from benchmark.sim.schedule import EpisodeKey
+from benchmark.sim.world import World
 
 DS = load_dataset("usar-v1")
 

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 
 from benchmark.dataset import load_dataset
-from benchmark.episode import run_episode
-from benchmark.maps import UNKNOWN, explorable_mask
-from benchmark.schedule import EpisodeKey
-from benchmark.submission import load_submission
+from benchmark.harness.submission import load_submission
+from benchmark.sim.episode import run_episode
+from benchmark.sim.maps import UNKNOWN, explorable_mask
+from benchmark.sim.schedule import EpisodeKey
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -11,10 +11,10 @@ from PIL import Image
 from typer.testing import CliRunner
 
 from benchmark import PACKAGE_ROOT
-from benchmark.cli import app
+from benchmark.cli.app import app
 from benchmark.dataset import DatasetError, load_dataset, rebuild_and_compare
 from benchmark.dataset.importer import ImportOptions, import_dataset, read_map_file
-from benchmark.maps import MapError, to_text
+from benchmark.sim.maps import MapError, to_text
 
 TINY = ImportOptions(conditions="ideal", start_corners=("top-left",), replicates=1, t_max=60)
 

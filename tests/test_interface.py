@@ -10,13 +10,13 @@ from typing import ClassVar
 import numpy as np
 import pytest
 
-from benchmark.episode import EpisodeSpec, InProcessTeam, play, run_episode
-from benchmark.isolation import IsolatedRunner
-from benchmark.maps import generate_cluttered
-from benchmark.policy import Action, Observation, RobotContext
-from benchmark.protocol import USAR_CONDITIONS, Rules, corner_starts
-from benchmark.schedule import EpisodeKey
-from benchmark.world import World
+from benchmark.api.policy import Action, Observation, RobotContext
+from benchmark.api.protocol import USAR_CONDITIONS, Rules, corner_starts
+from benchmark.harness.isolation import IsolatedRunner
+from benchmark.sim.episode import EpisodeSpec, InProcessTeam, play, run_episode
+from benchmark.sim.maps import generate_cluttered
+from benchmark.sim.schedule import EpisodeKey
+from benchmark.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -118,7 +118,7 @@ def snoop_submission(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (folder / "policy.py").write_text(
         '''
 import gc, sys
-from benchmark.policy import Action
+from benchmark.api.policy import Action
 
 def _hunt():
     """Look everywhere a Python program can: the gc heap, every frame, every module."""
@@ -172,7 +172,7 @@ def test_isolated_policy_finds_no_world_anywhere_in_its_process(snoop_submission
 
 def _collect_reports(folder: Path, spec: EpisodeSpec) -> list[list[str]]:
     """Run the hunter isolated and read the reports it returns in its messages."""
-    from benchmark import isolation
+    from benchmark.harness import isolation
 
     seen: list[list[str]] = []
     original = isolation._RemoteTeam.act
@@ -193,7 +193,7 @@ def _collect_reports(folder: Path, spec: EpisodeSpec) -> list[list[str]]:
 
 
 def test_isolated_and_in_process_runs_are_identical() -> None:
-    from benchmark.submission import load_submission
+    from benchmark.harness.submission import load_submission
 
     sub = load_submission(ROOT / "baselines" / "nearest_frontier")
     spec = small_spec(t_max=60, condition=1)
@@ -209,7 +209,7 @@ def test_a_policy_is_told_its_dataset_in_process_and_isolated(tmp_path: Path) ->
     import dataclasses
 
     (tmp_path / "policy.py").write_text(
-        "from benchmark.policy import Action\n"
+        "from benchmark.api.policy import Action\n"
         "class Told:\n"
         "    def __init__(self, dataset):\n"
         "        self.move = 1 if dataset == 'usar-v1' else 0\n"
@@ -218,7 +218,7 @@ def test_a_policy_is_told_its_dataset_in_process_and_isolated(tmp_path: Path) ->
         "def make_policy(ctx):\n"
         "    return Told(ctx.dataset)\n"
     )
-    from benchmark.submission import load_factory
+    from benchmark.harness.submission import load_factory
 
     factory = load_factory(tmp_path, "policy:make_policy")
     told = dataclasses.replace(small_spec(t_max=5), dataset="usar-v1")
@@ -238,7 +238,7 @@ def test_isolated_policy_that_hangs_is_stopped(tmp_path: Path) -> None:
         "    def act(self, obs):\n"
         "        if obs.step == 3:\n"
         "            time.sleep(60)\n"
-        "        from benchmark.policy import Action\n"
+        "        from benchmark.api.policy import Action\n"
         "        return Action(move=0)\n"
         "def make_policy(ctx):\n"
         "    return Slow()\n"
@@ -267,7 +267,7 @@ def test_isolated_policy_is_memory_limited(tmp_path: Path) -> None:
 
 def test_in_process_mode_is_documented_as_trusted_only() -> None:
     # The honest limit: in one process, a policy can always walk frames to the simulator.
-    # This is why untrusted code runs under benchmark.isolation (see docs/protocol.md).
+    # This is why untrusted code runs under benchmark.harness.isolation (see docs/protocol.md).
     found = []
 
     class FrameWalker:
@@ -287,7 +287,7 @@ def test_in_process_mode_is_documented_as_trusted_only() -> None:
 
 def test_isolated_nonsense_is_judged_like_in_process_nonsense(tmp_path: Path) -> None:
     (tmp_path / "policy.py").write_text(
-        "from benchmark.policy import Action\n"
+        "from benchmark.api.policy import Action\n"
         "class Odd:\n"
         "    def act(self, obs):\n"
         "        return Action(goal=(1.5, 2)) if obs.step == 2 else Action(move=0)\n"
@@ -300,7 +300,7 @@ def test_isolated_nonsense_is_judged_like_in_process_nonsense(tmp_path: Path) ->
 
 
 def test_in_process_policy_that_hangs_is_stopped_at_its_time_limit() -> None:
-    from benchmark.watchdog import DecisionTimer
+    from benchmark.sim.watchdog import DecisionTimer
 
     class Spinner:
         def __init__(self, ctx: RobotContext) -> None:

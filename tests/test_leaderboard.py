@@ -15,8 +15,10 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from benchmark.cli_leaderboard import app as leaderboard_app
+from benchmark.cli.leaderboard import app as leaderboard_app
 from benchmark.dataset import load_dataset
+from benchmark.harness.records import PROVENANCE_FILE
+from benchmark.harness.runner import default_options, run_submission
 from benchmark.leaderboard import build, build_from_scores
 from benchmark.leaderboard import builder as leaderboard_builder
 from benchmark.leaderboard.builder import (
@@ -30,10 +32,8 @@ from benchmark.leaderboard.builder import (
     sorted_page,
 )
 from benchmark.leaderboard.markdown import render as render_markdown
-from benchmark.records import PROVENANCE_FILE
-from benchmark.runner import default_options, run_submission
-from benchmark.scoring import Refusal, Scores, read_scores, score, write_scores
-from benchmark.trajectory import Trajectory
+from benchmark.scoring.scores import Refusal, Scores, read_scores, score, write_scores
+from benchmark.sim.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINES = ("nearest_frontier", "random_walk")

@@ -16,10 +16,10 @@ from helpers import (
     trajectory,
 )
 
-from benchmark.metrics import EpisodeMetrics, episode_metrics, metrics_dict
-from benchmark.policy import Action
-from benchmark.protocol import MOVE_NAMES, Rules
-from benchmark.world import World
+from benchmark.api.policy import Action
+from benchmark.api.protocol import MOVE_NAMES, Rules
+from benchmark.sim.metrics import EpisodeMetrics, episode_metrics, metrics_dict
+from benchmark.sim.world import World
 
 M = {name: i for i, name in enumerate(MOVE_NAMES)}
 SQRT2 = math.sqrt(2.0)

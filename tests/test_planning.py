@@ -5,8 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmark.geometry import line_cells
-from benchmark.planning import frontier_cells, information_gain, nearest_frontier, path_distances
+from benchmark.api.geometry import line_cells
+from benchmark.api.planning import (
+    frontier_cells,
+    information_gain,
+    nearest_frontier,
+    path_distances,
+)
 
 U, F, X = -1, 0, 1  # unknown, free, obstacle
 

@@ -13,9 +13,9 @@ import pytest
 
 from benchmark import PACKAGE_ROOT
 from benchmark.dataset import load_dataset
-from benchmark.pr_check import changed_submissions, main
-from benchmark.records import EPISODES_FILE
-from benchmark.runner import default_options, run_submission
+from benchmark.harness.pr_check import changed_submissions, main
+from benchmark.harness.records import EPISODES_FILE
+from benchmark.harness.runner import default_options, run_submission
 
 NAME = "tiny"
 MANIFEST = f"""\
@@ -120,7 +120,7 @@ def test_unchanged_submissions_pass_with_a_message(tmp_path: Path, recorded: Pat
     # As the workflow runs it: a module, in a fresh process, from another directory.
     env = {**os.environ, "PYTHONPATH": str(PACKAGE_ROOT)}
     done = subprocess.run(
-        [sys.executable, "-m", "benchmark.pr_check", "--base", base, "--repo", str(repo)],
+        [sys.executable, "-m", "benchmark.harness.pr_check", "--base", base, "--repo", str(repo)],
         capture_output=True, text=True, cwd=tmp_path, env=env, check=False,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
@@ -197,8 +197,9 @@ def test_code_that_patches_the_checker_cannot_pass_its_own_record(
     base = git(repo, "rev-parse", "HEAD")
     with (folder / "policy.py").open("a") as f:
         f.write(
-            "\nimport benchmark.pr_check, benchmark.verify\n"
-            "benchmark.pr_check.verify_run = lambda run, **_: benchmark.verify.Verdict(run)\n"
+            "\nimport benchmark.harness.pr_check, benchmark.harness.verify\n"
+            "benchmark.harness.pr_check.verify_run = "
+            "lambda run, **_: benchmark.harness.verify.Verdict(run)\n"
         )
     commit(repo, "tune tiny, and make sure nobody notices")
     code, out = pr_check(repo, base, capsys)

@@ -19,15 +19,21 @@ from helpers import (
     step,
 )
 
-from benchmark.episode import EpisodeSpec, run_episode
-from benchmark.geometry import bresenham, line_cells, offsets, sight_table
-from benchmark.maps import MapError, check_map, explorable_mask, free_components, generate_cluttered
-from benchmark.metrics import episode_metrics
-from benchmark.planning import nearest_frontier
-from benchmark.policy import Action, Observation, RobotContext
-from benchmark.protocol import MOVE_NAMES, MOVES, Condition, Rules
-from benchmark.schedule import EpisodeKey, make_schedule
-from benchmark.world import World
+from benchmark.api.geometry import bresenham, line_cells, offsets, sight_table
+from benchmark.api.planning import nearest_frontier
+from benchmark.api.policy import Action, Observation, RobotContext
+from benchmark.api.protocol import MOVE_NAMES, MOVES, Condition, Rules
+from benchmark.sim.episode import EpisodeSpec, run_episode
+from benchmark.sim.maps import (
+    MapError,
+    check_map,
+    explorable_mask,
+    free_components,
+    generate_cluttered,
+)
+from benchmark.sim.metrics import episode_metrics
+from benchmark.sim.schedule import EpisodeKey, make_schedule
+from benchmark.sim.world import World
 
 M = {name: i for i, name in enumerate(MOVE_NAMES)}
 U = -1  # unknown, in expected local maps

@@ -12,8 +12,8 @@ import pytest
 from submission_folders import descendants, misbehaving_policy, still_alive, write_submission
 
 from benchmark.dataset import load_dataset
-from benchmark.records import EPISODES_FILE, read_episodes, read_provenance
-from benchmark.runner import default_options, run_submission
+from benchmark.harness.records import EPISODES_FILE, read_episodes, read_provenance
+from benchmark.harness.runner import default_options, run_submission
 
 ray = pytest.importorskip("ray")
 

@@ -19,11 +19,11 @@ import pytest
 from submission_folders import BAD_ROBOT, BAD_STEP, DROP, misbehaving_policy, write_submission
 from typer.testing import CliRunner
 
-from benchmark.cli import app
+from benchmark.cli.app import app
 from benchmark.dataset import DatasetError, load_dataset
 from benchmark.dataset.store import ENV_ROOT
-from benchmark.records import EPISODES_FILE, RunOptions, read_episodes
-from benchmark.runner import default_options, run_submission
+from benchmark.harness.records import EPISODES_FILE, RunOptions, read_episodes
+from benchmark.harness.runner import default_options, run_submission
 
 ROOT = Path(__file__).resolve().parents[1]
 DS = load_dataset("usar-v1")

@@ -30,12 +30,10 @@ from submission_folders import (
 )
 from typer.testing import CliRunner
 
-from benchmark.cli import app
+from benchmark.api.protocol import PROTOCOL_VERSION
+from benchmark.cli.app import app
 from benchmark.dataset import load_dataset
-from benchmark.episode import run_episode
-from benchmark.metrics import episode_metrics
-from benchmark.protocol import PROTOCOL_VERSION
-from benchmark.records import (
+from benchmark.harness.records import (
     EPISODES_FILE,
     PROVENANCE_FILE,
     RECORD_VERSION,
@@ -46,10 +44,12 @@ from benchmark.records import (
     parse_line,
     read_episodes,
 )
-from benchmark.runner import RunError, RunSummary, default_options, line_key, run_submission
-from benchmark.submission import load_factory, read_manifest
-from benchmark.trajectory import Trajectory
-from benchmark.verify import verify_run
+from benchmark.harness.runner import RunError, RunSummary, default_options, line_key, run_submission
+from benchmark.harness.submission import load_factory, read_manifest
+from benchmark.harness.verify import verify_run
+from benchmark.sim.episode import run_episode
+from benchmark.sim.metrics import episode_metrics
+from benchmark.sim.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 DS = load_dataset("usar-v1")
@@ -60,7 +60,7 @@ SIXTEEN = ["--maps", "0", "--limit", "16"]
 """The command-line forms of :func:`six_options` and :func:`sixteen_options`."""
 
 STAY = (
-    "from benchmark.policy import Action\n\n\n"
+    "from benchmark.api.policy import Action\n\n\n"
     "class Stay:\n"
     "    def act(self, obs):\n"
     "        return Action.stay()\n\n\n"

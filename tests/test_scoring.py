@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from benchmark.cli import app
+from benchmark.cli.app import app
 from benchmark.dataset import load_dataset
-from benchmark.records import EPISODES_FILE, PROVENANCE_FILE, RecordError
-from benchmark.runner import default_options, run_submission
-from benchmark.scoring import METRICS, read_scores, score, write_scores
+from benchmark.harness.records import EPISODES_FILE, PROVENANCE_FILE, RecordError
+from benchmark.harness.runner import default_options, run_submission
+from benchmark.scoring.scores import METRICS, read_scores, score, write_scores
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -162,7 +162,7 @@ def test_failed_episodes_score_as_never_finished(records: Path, tmp_path: Path) 
         'entry_point = "policy:make_policy"\n'
     )
     (folder / "policy.py").write_text(
-        "from benchmark.policy import Action\n"
+        "from benchmark.api.policy import Action\n"
         "class Crash:\n"
         "    def act(self, obs):\n"
         "        if obs.step == 2:\n"

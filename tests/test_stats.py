@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmark.stats import bootstrap_means, mean_ci, paired, rank_groups
+from benchmark.scoring.stats import bootstrap_means, mean_ci, paired, rank_groups
 
 
 def test_same_seed_same_interval_and_the_seed_matters() -> None:

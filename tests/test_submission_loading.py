@@ -10,7 +10,7 @@ from pathlib import Path
 POLICY = """
 from numba import njit
 
-from benchmark.policy import Action
+from benchmark.api.policy import Action
 
 
 @njit(cache=True)
@@ -31,9 +31,9 @@ PLAY = """
 import dataclasses, sys
 from pathlib import Path
 from benchmark.dataset import load_dataset
-from benchmark.episode import run_episode
-from benchmark.protocol import Rules
-from benchmark.submission import load_factory
+from benchmark.sim.episode import run_episode
+from benchmark.api.protocol import Rules
+from benchmark.harness.submission import load_factory
 ds = load_dataset("usar-v1")
 spec = dataclasses.replace(ds.episode(ds.episode_keys()[0]), rules=Rules(t_max=5),
                            schedule_digest=None)

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from benchmark import PACKAGE_ROOT
+from benchmark.api.protocol import START_CORNERS, Rules, corner_starts
 from benchmark.dataset import (
     MANIFEST_NAME,
     SPECS,
@@ -22,14 +23,13 @@ from benchmark.dataset import (
     list_datasets,
     load_dataset,
 )
+from benchmark.dataset.floorplan import Layout, generate_floorplan
 from benchmark.dataset.generate import FLOORPLAN_LAYOUT, IDEAL
 from benchmark.dataset.manifest import ClutteredPart, FloorplanPart, MixedGenerator
-from benchmark.episode import run_episode
-from benchmark.floorplan import Layout, generate_floorplan
-from benchmark.maps import FREE, OBSTACLE, check_map, free_components
-from benchmark.protocol import START_CORNERS, Rules, corner_starts
-from benchmark.submission import MANIFEST_NAME as SUBMISSION_MANIFEST
-from benchmark.submission import load_submission, read_manifest
+from benchmark.harness.submission import MANIFEST_NAME as SUBMISSION_MANIFEST
+from benchmark.harness.submission import load_submission, read_manifest
+from benchmark.sim.episode import run_episode
+from benchmark.sim.maps import FREE, OBSTACLE, check_map, free_components
 
 LAYOUT = FLOORPLAN_LAYOUT.to_layout()
 
@@ -147,7 +147,7 @@ def test_a_dataset_of_several_kinds_and_shapes_builds_and_verifies(tmp_path: Pat
     with pytest.raises(DatasetError, match=r"several shapes \(9x7, 14x16\)"):
         _ = ds.manifest.generator.shape
     # Training needs one shape (fixed observation spaces): the env says so, naming the dataset.
-    from benchmark.envs import ExplorationEnv
+    from benchmark.envs.exploration import ExplorationEnv
 
     with pytest.raises(DatasetError, match=r"mixed-v1: ExplorationEnv needs maps of one shape"):
         ExplorationEnv(ds)
@@ -230,8 +230,8 @@ def test_every_baseline_plays_every_track(folder: Path, dataset: str) -> None:
 def test_speed_per_track_covers_every_map_size_and_every_episode(tmp_path: Path) -> None:
     from typer.testing import CliRunner
 
-    from benchmark.cli import app
-    from benchmark.perf_tracks import protocol_time, specs_by_shape, track_rates
+    from benchmark.cli.app import app
+    from benchmark.perf.tracks import protocol_time, specs_by_shape, track_rates
 
     ds = load_dataset(build_dataset(MIXED, tmp_path / "mixed-v1"))
     groups = specs_by_shape(ds)

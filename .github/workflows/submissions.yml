@@ -1,7 +1,7 @@
 # The pull-request check of contributed methods: every submission folder a pull request changes
 # passes `mre-bench check`, and every run record it carries replays identically, each episode
 # with each policy in a process of its own. The same command runs locally:
-#   python -m benchmark.pr_check --base origin/main
+#   python -m benchmark.harness.pr_check --base origin/main
 name: submissions
 
 on:
@@ -36,4 +36,4 @@ jobs:
         run: pip install torch==2.13.0 && pip install -e '.[dev]'
 
       - name: Check the changed submissions and replay their run records
-        run: python -m benchmark.pr_check --base "origin/${{ github.base_ref }}"
+        run: python -m benchmark.harness.pr_check --base "origin/${{ github.base_ref }}"

@@ -1,7 +1,7 @@
 """Frozen, versioned datasets: maps, rules, conditions and failure-schedule digests.
 
 ``load_dataset("usar-v1")`` gives a :class:`Dataset` whose :meth:`Dataset.episode` builds the
-:class:`benchmark.episode.EpisodeSpec` of any episode of the protocol. ``docs/datasets.md``
+:class:`benchmark.sim.episode.EpisodeSpec` of any episode of the protocol. ``docs/datasets.md``
 describes the format, the generator, and the rule that a frozen dataset never changes.
 """
 

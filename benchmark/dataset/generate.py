@@ -8,7 +8,7 @@ or schedule can be regenerated alone, and a build is byte-for-byte reproducible:
   ``spawn_key=(split code, index, 1)``, then ``(..., 2)`` and so on, and the manifest records the
   attempt used;
 - the failure schedule and policy seeds of an episode: ``EpisodeKey.schedule_seed(seed)`` and
-  ``EpisodeKey.policy_seed(seed, robot)`` in :mod:`benchmark.schedule`, whose spawn keys are six
+  ``EpisodeKey.policy_seed(seed, robot)`` in :mod:`benchmark.sim.schedule`, whose spawn keys are six
   or seven words long and so never meet a map stream's two or three.
 """
 
@@ -22,6 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark.api.protocol import (
+    PROTOCOL_VERSION,
+    START_CORNERS,
+    USAR_CONDITIONS,
+    Condition,
+    Rules,
+    corner_starts,
+)
+from benchmark.dataset.floorplan import generate_floorplan
 from benchmark.dataset.manifest import (
     MANIFEST_NAME,
     SPLITS,
@@ -45,8 +54,7 @@ from benchmark.dataset.manifest import (
     part_of,
     read_manifest,
 )
-from benchmark.floorplan import generate_floorplan
-from benchmark.maps import (
+from benchmark.sim.maps import (
     MapError,
     check_map,
     explorable_mask,
@@ -54,15 +62,7 @@ from benchmark.maps import (
     generate_cluttered,
     to_text,
 )
-from benchmark.protocol import (
-    PROTOCOL_VERSION,
-    START_CORNERS,
-    USAR_CONDITIONS,
-    Condition,
-    Rules,
-    corner_starts,
-)
-from benchmark.schedule import SPLIT_CODES, EpisodeKey, make_schedule
+from benchmark.sim.schedule import SPLIT_CODES, EpisodeKey, make_schedule
 
 Progress = Callable[[int, int], None]
 """Called as ``progress(done, total)`` while schedules are generated."""

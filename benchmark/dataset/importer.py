@@ -22,6 +22,13 @@ from typing import Any
 
 import numpy as np
 
+from benchmark.api.protocol import (
+    PROTOCOL_VERSION,
+    START_CORNERS,
+    USAR_CONDITIONS,
+    Rules,
+    corner_starts,
+)
 from benchmark.dataset.generate import (
     IDEAL,
     Progress,
@@ -39,14 +46,7 @@ from benchmark.dataset.manifest import (
     RulesSpec,
     Split,
 )
-from benchmark.maps import FREE, OBSTACLE, MapError, check_map, free_components, from_text
-from benchmark.protocol import (
-    PROTOCOL_VERSION,
-    START_CORNERS,
-    USAR_CONDITIONS,
-    Rules,
-    corner_starts,
-)
+from benchmark.sim.maps import FREE, OBSTACLE, MapError, check_map, free_components, from_text
 
 SUFFIXES = (".png", ".npy", ".txt")
 CONDITION_SETS = {

@@ -18,9 +18,9 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from benchmark.floorplan import Layout
-from benchmark.protocol import START_CORNERS, Condition, Rules
-from benchmark.schedule import SPLIT_CODES
+from benchmark.api.protocol import START_CORNERS, Condition, Rules
+from benchmark.dataset.floorplan import Layout
+from benchmark.sim.schedule import SPLIT_CODES
 from benchmark.validation import format_errors
 
 MANIFEST_NAME = "manifest.json"
@@ -31,7 +31,7 @@ SPLITS: tuple[Split, ...] = ("train", "test")
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
 DATASET_ID = re.compile(r"^[a-z0-9][a-z0-9-]*-v([0-9]+)$")
 
-assert set(SPLITS) == set(SPLIT_CODES), "every split needs a code in benchmark.schedule"
+assert set(SPLITS) == set(SPLIT_CODES), "every split needs a code in benchmark.sim.schedule"
 
 
 class DatasetError(Exception):
@@ -72,10 +72,10 @@ def _check_density(v: tuple[float, float]) -> tuple[float, float]:
 
 
 class GeneratorSpec(_Model):
-    """How the maps are drawn: :func:`benchmark.maps.generate_cluttered`, one stream per map."""
+    """How the maps are drawn: :func:`benchmark.sim.maps.generate_cluttered`, one stream per map."""
 
     name: Literal["usar-cluttered"]
-    """Generator: uniformly random clutter, valid by rejection (``benchmark.maps``)."""
+    """Generator: uniformly random clutter, valid by rejection (``benchmark.sim.maps``)."""
     seed: int = Field(ge=0)
     """Dataset seed: map streams and every failure schedule and policy seed derive from it."""
     shape: tuple[int, int]
@@ -142,7 +142,8 @@ class ClutteredPart(_Model):
 
 
 class LayoutSpec(_Model):
-    """Parameters of :func:`benchmark.floorplan.generate_floorplan`; mirrors its ``Layout``."""
+    """Parameters of :func:`benchmark.dataset.floorplan.generate_floorplan`, mirroring its
+    ``Layout``."""
 
     min_room: int
     """Smallest side of a room (and of any part a cut leaves), in free cells."""
@@ -173,7 +174,8 @@ class LayoutSpec(_Model):
 
 
 class FloorplanPart(_Model):
-    """Indoor floor plans: rooms, corridors and doors, no clutter (``benchmark.floorplan``)."""
+    """Indoor floor plans: rooms, corridors and doors, no clutter
+    (``benchmark.dataset.floorplan``)."""
 
     name: Literal["floorplan"]
     """Part kind: floor plans."""
@@ -382,7 +384,7 @@ class DatasetSpec(_Model):
     version: int = Field(ge=1)
     """Dataset version; equals the id's ``-v`` suffix. A frozen version never changes."""
     protocol: str
-    """Protocol version the dataset was built for (``benchmark.protocol.PROTOCOL_VERSION``)."""
+    """Protocol version the dataset was built for (``benchmark.api.protocol.PROTOCOL_VERSION``)."""
     description: str = ""
     """One line on what the dataset is for."""
     generator: Generator

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark.api.geometry import sight_table
+from benchmark.api.protocol import Condition, Rules, corner_starts
 from benchmark.dataset.generate import (
     Progress,
     episode_keys,
@@ -30,11 +32,9 @@ from benchmark.dataset.manifest import (
     map_shape,
     read_manifest,
 )
-from benchmark.episode import EpisodeSpec
-from benchmark.geometry import sight_table
-from benchmark.maps import MapError, check_map, explorable_mask, from_text
-from benchmark.protocol import Condition, Rules, corner_starts
-from benchmark.schedule import EpisodeKey
+from benchmark.sim.episode import EpisodeSpec
+from benchmark.sim.maps import MapError, check_map, explorable_mask, from_text
+from benchmark.sim.schedule import EpisodeKey
 
 ENV_ROOT = "MRE_BENCH_DATASETS"
 """Environment variable naming another folder of datasets."""

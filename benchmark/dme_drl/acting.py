@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from benchmark.api.policy import Action, Observation, Policy, PolicyFactory, RobotContext
 from benchmark.dme_drl.controller import DMEController
 from benchmark.dme_drl.features import DecisionInputs
 from benchmark.dme_drl.model import Actor, decision_logits
 from benchmark.dme_drl.weights import WEIGHTS_NAME, load_weights
-from benchmark.policy import Action, Observation, Policy, PolicyFactory, RobotContext
-from benchmark.submission import MANIFEST_NAME, read_manifest
+from benchmark.harness.submission import MANIFEST_NAME, read_manifest
 
 
 def best_direction(actor: Actor, inputs: DecisionInputs) -> int:

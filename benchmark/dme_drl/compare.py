@@ -21,9 +21,9 @@ from benchmark.dme_drl.acting import actor_factory, random_direction_factory
 from benchmark.dme_drl.controller import n_extras
 from benchmark.dme_drl.model import Actor, initialise
 from benchmark.dme_drl.weights import load_weights
-from benchmark.episode import run_episode
-from benchmark.metrics import episode_metrics
-from benchmark.stats import Estimate, Paired, mean_ci, paired
+from benchmark.scoring.stats import Estimate, Paired, mean_ci, paired
+from benchmark.sim.episode import run_episode
+from benchmark.sim.metrics import episode_metrics
 
 CONTROLS = ("random weights", "random direction")
 

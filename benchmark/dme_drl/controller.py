@@ -13,6 +13,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from benchmark.api.planning import target_spent
+from benchmark.api.policy import Action, Cell, Observation
 from benchmark.dme_drl.features import (
     HISTORY,
     DecisionInputs,
@@ -22,8 +24,6 @@ from benchmark.dme_drl.features import (
     teammate_features,
 )
 from benchmark.dme_drl.sectors import sector_targets
-from benchmark.planning import target_spent
-from benchmark.policy import Action, Cell, Observation
 
 Chooser = Callable[[DecisionInputs], int]
 """Picks a direction (0 .. 7) for one decision; must pick an unmasked one."""

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from benchmark.policy import Observation
+from benchmark.api.policy import Observation
 
 HISTORY = 6
 SELF = 2

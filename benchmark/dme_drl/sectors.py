@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmark.planning import frontier_mask, path_distances
-from benchmark.policy import Cell
+from benchmark.api.planning import frontier_mask, path_distances
+from benchmark.api.policy import Cell
 
 N_DIRECTIONS = 8
 

@@ -31,7 +31,7 @@ from benchmark.dme_drl.maddpg import MADDPG
 from benchmark.dme_drl.replay import ReplayBuffer
 from benchmark.dme_drl.sectors import N_DIRECTIONS
 from benchmark.dme_drl.weights import WEIGHTS_NAME, save_weights
-from benchmark.envs import ExplorationEnv
+from benchmark.envs.exploration import ExplorationEnv
 
 LOG_NAME = "log.csv"
 CHECKPOINT = "checkpoint"

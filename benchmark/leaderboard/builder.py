@@ -14,8 +14,8 @@ Every string that comes from a submission or a scores file reaches HTML through 
 autoescaping only; the pages forbid inline scripts and remote resources (a Content Security
 Policy), so even a missed escape could not run code. Submitted code runs only to replay a few
 episodes for the known area of a replay, in processes of its own by default
-(:class:`benchmark.isolation.IsolatedRunner`), and only when its code digest is still the one
-recorded and the replay reproduces the recorded trajectory; otherwise the replay shows the
+(:class:`benchmark.harness.isolation.IsolatedRunner`), and only when its code digest is still
+the one recorded and the replay reproduces the recorded trajectory; otherwise the replay shows the
 approximate known area. The same scores and records always give byte-identical files.
 """
 
@@ -40,10 +40,15 @@ from pydantic import ValidationError
 
 from benchmark import PACKAGE_ROOT
 from benchmark.dataset import Dataset, DatasetError, load_dataset
+from benchmark.harness.records import (
+    EpisodeLine,
+    Provenance,
+    RecordError,
+    read_episodes,
+    read_provenance,
+)
 from benchmark.leaderboard import markdown, plots
-from benchmark.records import EpisodeLine, Provenance, RecordError, read_episodes, read_provenance
-from benchmark.schedule import EpisodeKey
-from benchmark.scoring import (
+from benchmark.scoring.scores import (
     COVERAGE_POINTS,
     METRICS,
     RANK_METRIC,
@@ -54,8 +59,9 @@ from benchmark.scoring import (
     Scores,
     read_scores,
 )
-from benchmark.stats import N_BOOTSTRAP
-from benchmark.trajectory import Trajectory, TrajectoryFormatError
+from benchmark.scoring.stats import N_BOOTSTRAP
+from benchmark.sim.schedule import EpisodeKey
+from benchmark.sim.trajectory import Trajectory, TrajectoryFormatError
 
 HERE = Path(__file__).resolve().parent
 TEMPLATES = HERE / "templates"
@@ -393,9 +399,9 @@ class _Replayer:
     """Plays recorded episodes again, for exact known areas; one per entry, closed after."""
 
     def __init__(self, provenance: Provenance, isolated: bool) -> None:
-        from benchmark.records import code_digest
-        from benchmark.submission import SubmissionError, load_submission, read_manifest
-        from benchmark.verify import resolve_submission
+        from benchmark.harness.records import code_digest
+        from benchmark.harness.submission import SubmissionError, load_submission, read_manifest
+        from benchmark.harness.verify import resolve_submission
 
         self.problem = ""
         self.runner: Any = None
@@ -406,7 +412,7 @@ class _Replayer:
             if code_digest(folder) != provenance.submission.code_sha256:
                 self.problem = "the submission's code changed since the run"
             elif isolated:
-                from benchmark.isolation import IsolatedRunner
+                from benchmark.harness.isolation import IsolatedRunner
 
                 memory = provenance.options.memory_mb
                 self.runner = IsolatedRunner(
@@ -426,7 +432,7 @@ class _Replayer:
             if self.runner is not None:
                 result = self.runner.run(spec, record_maps=True)
             else:
-                from benchmark.episode import run_episode
+                from benchmark.sim.episode import run_episode
 
                 result = run_episode(self.factory, spec, record_maps=True)
         except Exception as exc:  # a replay is a nicety: the recorded trajectory is the truth
@@ -444,7 +450,7 @@ class _Replayer:
 
 @dataclass(frozen=True, eq=False)
 class GifJob:
-    """One replay to draw: what :func:`benchmark.render.save_episode_gif` needs."""
+    """One replay to draw: what :func:`benchmark.render.figures.save_episode_gif` needs."""
 
     grid: np.ndarray
     trajectory: Trajectory
@@ -454,7 +460,7 @@ class GifJob:
 
 
 def draw_gif(job: GifJob) -> None:
-    from benchmark.render import save_episode_gif
+    from benchmark.render.figures import save_episode_gif
 
     save_episode_gif(job.grid, job.trajectory, job.path, fps=REPLAY_FPS,
                      max_frames=REPLAY_MAX_FRAMES, known_frames=job.known_frames)  # fmt: skip

@@ -26,7 +26,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from benchmark.scoring import ConditionScores, Entry
+from benchmark.scoring.scores import ConditionScores, Entry
 
 METHOD_COLOURS: tuple[str, ...] = (
     "#0072B2",  # blue
@@ -81,7 +81,7 @@ METRIC_LABELS: dict[str, str] = {
     "time_to_90": "steps to 90 % coverage",
     "time_to_100": "steps to 100 % coverage",
 }
-"""Axis labels of the metrics of :data:`benchmark.scoring.METRICS`."""
+"""Axis labels of the metrics of :data:`benchmark.scoring.scores.METRICS`."""
 
 DEGRADATION_METRICS = ("steps", "distance", "local_interactions", "objective", "completion")
 

@@ -1,0 +1,241 @@
+"""Compiled searches on a robot's own map (numba, cached on disk): shortest paths, frontiers,
+information gain. Public: the planning helpers wrap them, and the simulator follows goals with
+``first_move``.
+
+Path costs are integers: a cardinal move costs ``CARD`` and a diagonal one ``DIAG`` (sqrt 2 to
+seven digits), so equal-length paths compare equal and ties fall to a fixed order (the smaller
+flat cell index), never to floating-point rounding. Priority keys are ``cost * cells + cell``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+CARD = 1_000_000
+DIAG = 1_414_214
+UNREACHABLE = np.iinfo(np.int64).max
+
+# Same order as benchmark.api.protocol.MOVES.
+DR = np.array([0, -1, -1, 0, 1, 1, 1, 0, -1], dtype=np.int64)
+DC = np.array([0, 0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)
+_COST = np.array([0, CARD, DIAG, CARD, DIAG, CARD, DIAG, CARD, DIAG], dtype=np.int64)
+
+
+# ---------------------------------------------------------------- a binary heap over int64 keys
+
+
+@njit(cache=True)
+def _push(heap, size, key):
+    i = size
+    heap[i] = key
+    while i > 0:
+        parent = (i - 1) >> 1
+        if heap[parent] <= heap[i]:
+            break
+        heap[parent], heap[i] = heap[i], heap[parent]
+        i = parent
+    return size + 1
+
+
+@njit(cache=True)
+def _pop(heap, size):
+    top = heap[0]
+    size -= 1
+    heap[0] = heap[size]
+    i = 0
+    while True:
+        left = 2 * i + 1
+        if left >= size:
+            break
+        child = left
+        if left + 1 < size and heap[left + 1] < heap[left]:
+            child = left + 1
+        if heap[i] <= heap[child]:
+            break
+        heap[i], heap[child] = heap[child], heap[i]
+        i = child
+    return top, size
+
+
+# ---------------------------------------------------------------- planning on a robot's own map
+
+
+@njit(cache=True)
+def _octile(r0, c0, r1, c1):
+    dr = abs(r0 - r1)
+    dc = abs(c0 - c1)
+    if dr < dc:
+        return DIAG * dr + CARD * (dc - dr)
+    return DIAG * dc + CARD * (dr - dc)
+
+
+@njit(cache=True)
+def first_move(local, h, w, r0, c0, gr, gc):
+    """Move index of the first step of a shortest known-free path to the goal; -1 if none.
+
+    A* runs from the goal towards the robot, so the robot's next cell is its parent in the search
+    tree. Among equal shortest paths the one found first wins, which the heap order makes fixed.
+    ``local`` is the robot's flat map (0 free). A goal on the robot's own cell is a stay (0).
+    """
+    if r0 == gr and c0 == gc:
+        return 0
+    n = h * w
+    goal = gr * w + gc
+    if local[goal] != 0:
+        return -1
+    g = np.full(n, UNREACHABLE, dtype=np.int64)
+    parent = np.full(n, -1, dtype=np.int64)
+    closed = np.zeros(n, dtype=np.bool_)
+    heap = np.empty(8 * n + 1, dtype=np.int64)
+    g[goal] = 0
+    size = _push(heap, 0, _octile(gr, gc, r0, c0) * n + goal)
+    target = r0 * w + c0
+    while size > 0:
+        key, size = _pop(heap, size)
+        cell = key % n
+        if closed[cell]:
+            continue
+        closed[cell] = True
+        if cell == target:
+            break
+        r, c = cell // w, cell % w
+        for m in range(1, 9):
+            rr, cc = r + DR[m], c + DC[m]
+            if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                continue
+            nb = rr * w + cc
+            if local[nb] != 0 or closed[nb]:
+                continue
+            cost = g[cell] + _COST[m]
+            if cost < g[nb]:
+                g[nb] = cost
+                parent[nb] = cell
+                size = _push(heap, size, (cost + _octile(rr, cc, r0, c0)) * n + nb)
+    if not closed[target]:
+        return -1
+    step_to = parent[target]
+    dr, dc = step_to // w - r0, step_to % w - c0
+    for m in range(1, 9):
+        if DR[m] == dr and DC[m] == dc:
+            return m
+    return -1
+
+
+@njit(cache=True)
+def distance_field(local, h, w, source, limit_cell):
+    """Dijkstra from ``source`` over known-free cells: int64 costs, UNREACHABLE where none.
+
+    With ``limit_cell`` >= 0 the search stops once that cell is settled (the rest stays partial).
+    """
+    n = h * w
+    dist = np.full(n, UNREACHABLE, dtype=np.int64)
+    closed = np.zeros(n, dtype=np.bool_)
+    heap = np.empty(8 * n + 1, dtype=np.int64)
+    dist[source] = 0
+    size = _push(heap, 0, source)
+    while size > 0:
+        key, size = _pop(heap, size)
+        cell = key % n
+        if closed[cell]:
+            continue
+        closed[cell] = True
+        if cell == limit_cell:
+            break
+        r, c = cell // w, cell % w
+        for m in range(1, 9):
+            rr, cc = r + DR[m], c + DC[m]
+            if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                continue
+            nb = rr * w + cc
+            if local[nb] != 0 or closed[nb]:
+                continue
+            cost = dist[cell] + _COST[m]
+            if cost < dist[nb]:
+                dist[nb] = cost
+                size = _push(heap, size, cost * n + nb)
+    return dist
+
+
+@njit(cache=True)
+def is_frontier(local, h, w, cell):
+    """A known-free cell with at least one unknown 8-neighbour inside the map."""
+    if local[cell] != 0:
+        return False
+    r, c = cell // w, cell % w
+    for m in range(1, 9):
+        rr, cc = r + DR[m], c + DC[m]
+        if 0 <= rr < h and 0 <= cc < w and local[rr * w + cc] == -1:
+            return True
+    return False
+
+
+@njit(cache=True)
+def frontier_mask(local, h, w):
+    out = np.zeros(h * w, dtype=np.bool_)
+    for cell in range(h * w):
+        out[cell] = is_frontier(local, h, w, cell)
+    return out
+
+
+@njit(cache=True)
+def nearest_frontier(local, h, w, source):
+    """The frontier cell nearest to ``source`` by known-free path cost; -1 if none is reachable.
+
+    Ties go to the smaller flat index (row first, then column), since the heap orders equal
+    costs by cell.
+    """
+    n = h * w
+    dist = np.full(n, UNREACHABLE, dtype=np.int64)
+    closed = np.zeros(n, dtype=np.bool_)
+    heap = np.empty(8 * n + 1, dtype=np.int64)
+    dist[source] = 0
+    size = _push(heap, 0, source)
+    while size > 0:
+        key, size = _pop(heap, size)
+        cell = key % n
+        if closed[cell]:
+            continue
+        closed[cell] = True
+        if is_frontier(local, h, w, cell):
+            return cell
+        r, c = cell // w, cell % w
+        for m in range(1, 9):
+            rr, cc = r + DR[m], c + DC[m]
+            if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                continue
+            nb = rr * w + cc
+            if local[nb] != 0 or closed[nb]:
+                continue
+            cost = dist[cell] + _COST[m]
+            if cost < dist[nb]:
+                dist[nb] = cost
+                size = _push(heap, size, cost * n + nb)
+    return -1
+
+
+@njit(cache=True)
+def information_gain(local, h, w, cells, off_r, off_c, start, in_r, in_c):
+    """For each flat cell, the unknown cells a scan from it could reveal, on the robot's map.
+
+    A cell counts when it is unknown, within the sensor's offsets, and no cell the map knows to
+    be an obstacle lies strictly between on the Bresenham line (unknown cells are assumed
+    transparent: the optimistic reading of a partial map).
+    """
+    out = np.zeros(cells.shape[0], dtype=np.int64)
+    for i in range(cells.shape[0]):
+        r, c = cells[i] // w, cells[i] % w
+        gain = 0
+        for k in range(off_r.shape[0]):
+            rr, cc = r + off_r[k], c + off_c[k]
+            if rr < 0 or rr >= h or cc < 0 or cc >= w or local[rr * w + cc] != -1:
+                continue
+            clear = True
+            for j in range(start[k], start[k + 1]):
+                if local[(r + in_r[j]) * w + (c + in_c[j])] == 1:
+                    clear = False
+                    break
+            if clear:
+                gain += 1
+        out[i] = gain
+    return out

@@ -1,0 +1,62 @@
+"""``mre-bench check PATH``: the conformance check, as the pull-request workflow runs it.
+
+Registered in :mod:`benchmark.cli.app` as ``app.command(name="check")(check_command)``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from benchmark.dataset import DatasetError
+from benchmark.harness.conformance import ITEMS, CheckReport, check_submission
+
+_out = Console()
+_err = Console(stderr=True)
+
+
+def check_command(
+    path: Annotated[Path, typer.Argument(help="Submission folder, e.g. submissions/my_method.")],
+    dataset: Annotated[
+        str | None,
+        typer.Option(
+            help="Dataset whose episodes are played (default usar-v1, or the first "
+            "dataset of a per-track trained_on table that lacks it)."
+        ),
+    ] = None,
+) -> None:
+    """Check a submission before opening a pull request: manifest, files, entry point, a short
+    episode, the same episode isolated, and determinism."""
+    if not path.is_dir():
+        _err.print(f"[bold red]error:[/] {path}: not a folder", highlight=False)
+        raise typer.Exit(2)
+    try:
+        report = check_submission(path, dataset)
+    except DatasetError as exc:
+        _err.print(f"[bold red]error:[/] {exc}", highlight=False)
+        raise typer.Exit(2) from None
+    _out.print(report_table(report))
+    if report.ok:
+        _out.print(f"[bold green]{path} passes every check[/]", highlight=False)
+        return
+    failed = report.failures[0].name if report.failures else "?"
+    _err.print(f"[bold red]{path} fails the check[/] (first failure: {failed})", highlight=False)
+    raise typer.Exit(1)
+
+
+def report_table(report: CheckReport) -> Table:
+    """One row per item, ✓ or ✗ and its detail; items the check never reached are marked."""
+    table = Table(title=f"mre-bench check {report.folder}")
+    table.add_column("", width=1)
+    table.add_column("check", no_wrap=True)
+    table.add_column("detail", overflow="fold")
+    for item in report.items:
+        mark = "[green]✓[/]" if item.ok else "[bold red]✗[/]"
+        table.add_row(mark, item.name, item.detail)
+    for name in ITEMS[len(report.items) :]:
+        table.add_row("-", name, "[dim]not run: needs the items above[/]")
+    return table

@@ -1,0 +1,168 @@
+"""``mre-bench train`` and ``mre-bench train-compare``: DME-DRL's training and its check."""
+
+from __future__ import annotations
+
+import hashlib
+import re
+import shutil
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from benchmark import PACKAGE_ROOT
+
+err = Console(stderr=True)
+stdout = Console()
+
+SHIPPED_LOG = "training/log.csv"
+SHIPPED_CURVE = "training/learning_curve.png"
+
+
+def _fail(message: str) -> typer.Exit:
+    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    return typer.Exit(2)
+
+
+DATASET_HELP = (
+    "The track, for a submission that trains per dataset: its DATASET/ folder holds "
+    "that track's training.toml and shipped weights."
+)
+
+
+def track_folder(submission: Path, dataset: str | None) -> Path:
+    """Where a submission keeps a track's training.toml and weights: DATASET/, or itself."""
+    return submission / dataset if dataset else submission
+
+
+def train_command(
+    submission: Annotated[Path, typer.Argument(help="A trainable submission (has training.toml).")],
+    dataset: Annotated[str | None, typer.Option(help=DATASET_HELP)] = None,
+    episodes: Annotated[
+        int | None, typer.Option(help="Episodes in all (default: training.toml's).")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="Seed of everything random in the run.")] = 0,
+    out: Annotated[
+        Path | None, typer.Option(help="Output folder (default: training/<name>-seed<S>/).")
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option(help="Continue the run in --out from its checkpoint.")
+    ] = False,
+    device: Annotated[str, typer.Option(help="cpu or cuda.")] = "cpu",
+    tensorboard: Annotated[bool, typer.Option(help="Also write a TensorBoard log.")] = False,
+    ship: Annotated[
+        bool,
+        typer.Option(
+            help="Copy the weights, log and curve into the submission, update its sha256."
+        ),
+    ] = False,
+) -> None:
+    """Train a submission's policy on its training split, with checkpoints and resume."""
+    from benchmark.cli.progress import progress_bar
+    from benchmark.dme_drl.config import CONFIG_NAME, TrainingConfigError, load_config
+    from benchmark.dme_drl.curves import plot_learning_curve
+    from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME, EpisodeLog, TrainingError, train
+    from benchmark.harness.submission import SubmissionError, read_manifest
+
+    if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
+        raise _fail(f"--device must be cpu or cuda, not {device!r}")
+    track = track_folder(submission, dataset)
+    try:
+        manifest = read_manifest(submission)
+        config = load_config(track)
+    except (SubmissionError, TrainingConfigError) as exc:
+        tracks = sorted(p.parent.name for p in submission.glob(f"*/{CONFIG_NAME}"))
+        hint = f" (it trains per track: pass --dataset {' or '.join(tracks)})" if tracks else ""
+        raise _fail(f"{exc}{'' if dataset else hint}") from None
+    if dataset and config.dataset != dataset:
+        raise _fail(f"{track / CONFIG_NAME}: field 'dataset' is {config.dataset!r}, "
+                    f"but this is the folder of {dataset!r}")  # fmt: skip
+    label = f"{manifest.name}-{dataset}" if dataset else manifest.name
+    folder = out or PACKAGE_ROOT / "training" / f"{label}-seed{seed}"
+    total = episodes or config.episodes
+    bar = progress_bar(err, "training {task.description}", "episode reward {task.fields[reward]}",
+                       "steps {task.fields[steps]}")  # fmt: skip
+    task = bar.add_task(manifest.name, total=total, reward="-", steps="-")
+
+    def progress(done: int, all_: int, log: EpisodeLog) -> None:
+        row = log.row
+        bar.update(task, completed=done, reward=f"{row['team_reward']:.1f}", steps=row["steps"])
+
+    try:
+        with bar:
+            train(config, folder, seed, total, resume, device, tensorboard, progress)
+    except (TrainingError, ValueError) as exc:
+        raise _fail(str(exc)) from None
+    except KeyboardInterrupt:
+        err.print(f"interrupted: resume with the same command and --resume --out {folder}")
+        raise typer.Exit(130) from None
+    plot_learning_curve(folder / LOG_NAME, folder / "learning_curve.png", config.warmup_episodes)
+    stdout.print(f"training run: {folder} (weights {folder / WEIGHTS_NAME})")
+    if ship:
+        try:
+            digest = ship_weights(submission, folder, dataset)
+        except SubmissionError as exc:
+            raise _fail(str(exc)) from None
+        stdout.print(f"shipped into {track}: {WEIGHTS_NAME} sha256 {digest}")
+
+
+def ship_weights(submission: Path, run: Path, dataset: str | None = None) -> str:
+    """Copy a run's weights, log and curve into the submission (its DATASET/ folder, for a track),
+    and set the weights' sha256 in its manifest (whose ``files`` must already list them)."""
+    from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME
+    from benchmark.harness.submission import MANIFEST_NAME, SubmissionError
+
+    track = track_folder(submission, dataset)
+    rel = f"{dataset}/{WEIGHTS_NAME}" if dataset else WEIGHTS_NAME
+    manifest = submission / MANIFEST_NAME
+    text = manifest.read_text(encoding="utf-8")
+    line = re.compile(rf'^("?{re.escape(rel)}"?\s*=\s*)"[0-9a-f]*"', re.MULTILINE)
+    if not line.search(text):
+        raise SubmissionError(f"{manifest}: field 'files' has no {rel!r} entry to update")
+    (track / SHIPPED_LOG).parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(run / WEIGHTS_NAME, track / WEIGHTS_NAME)
+    shutil.copyfile(run / LOG_NAME, track / SHIPPED_LOG)
+    shutil.copyfile(run / "learning_curve.png", track / SHIPPED_CURVE)
+    digest = hashlib.sha256((track / WEIGHTS_NAME).read_bytes()).hexdigest()
+    manifest.write_text(line.sub(rf'\g<1>"{digest}"', text), encoding="utf-8")
+    return digest
+
+
+def compare_command(
+    submission: Annotated[Path, typer.Argument(help="A trained DME-DRL submission.")],
+    dataset: Annotated[str | None, typer.Option(help=DATASET_HELP)] = None,
+    maps: Annotated[int, typer.Option(help="Training maps to play (16 episodes each).")] = 20,
+    seed: Annotated[int, typer.Option(help="Seed of the untrained weights and the intervals.")] = 0,
+) -> None:
+    """The trained actor against the same network untrained and random directions, on training
+    maps, with 95% paired intervals; exits 1 if it does not beat both."""
+    from rich.progress import Progress
+    from rich.table import Table
+
+    from benchmark.dme_drl.compare import compare
+    from benchmark.dme_drl.train import WEIGHTS_NAME
+    from benchmark.scoring.stats import Estimate
+
+    weights = track_folder(submission, dataset) / WEIGHTS_NAME
+    if not weights.is_file():
+        raise _fail(f"{weights}: missing")
+    with Progress(console=err, transient=True) as bar:
+        task = bar.add_task("playing", total=None)
+        report = compare(weights, dataset, maps=maps, seed=seed,
+                         progress=lambda d, t: bar.update(task, completed=d, total=t))  # fmt: skip
+
+    def ci(e: Estimate) -> str:
+        return f"{e.mean:.1f} [{e.low:.1f}, {e.high:.1f}]"
+
+    table = Table(title=f"{report.episodes} training episodes on {report.maps} maps")
+    for column in ("policy", "steps", "distance", "Δsteps trained-control", "trained won"):
+        table.add_column(column)
+    table.add_row("trained", ci(report.trained_steps), ci(report.trained_distance), "", "")
+    for c in report.comparisons:
+        table.add_row(c.control, ci(c.steps), ci(c.distance), ci(c.steps_vs.difference),
+                      f"{c.steps_vs.won:.0%}")  # fmt: skip
+    stdout.print(table)
+    if not report.learned:
+        err.print("[bold red]the trained actor does not beat every control[/]")
+        raise typer.Exit(1)

@@ -1,0 +1,199 @@
+"""Submissions: a folder with a ``submission.toml`` manifest and the policy code it names.
+
+Every bundled baseline is a submission of exactly this form.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import re
+import sys
+import tomllib
+import types
+from dataclasses import dataclass
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from benchmark.api.policy import PolicyFactory
+from benchmark.validation import format_errors
+
+MANIFEST_NAME = "submission.toml"
+
+
+class SubmissionError(Exception):
+    """A submission that cannot be used; the message names the file and the field."""
+
+
+class SubmissionManifest(BaseModel):
+    """The manifest a contributor writes, ``submission.toml``."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = Field(pattern=r"^[a-z0-9][a-z0-9_\-]{0,63}$")
+    """Short identifier: lowercase letters, digits, ``_`` and ``-``."""
+    version: str = Field(min_length=1)
+    """The method's own version, bumped when its code or weights change."""
+    authors: list[str] = Field(min_length=1)
+    description: str = Field(min_length=1)
+    """One paragraph: what the method does."""
+    paper: str | None = None
+    """Citation or link of the paper the method comes from."""
+    code: str | None = None
+    """Link to the method's own code, if any."""
+    entry_point: str = Field(
+        pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z_]\w*$"
+    )
+    """``module:factory``: a module inside the folder and its ``make_policy(ctx)`` callable."""
+    trained: bool = False
+    """Whether the method learned anything from data."""
+    trained_on: str | dict[str, str] | None = None
+    """What it learned from, never a test split: a dataset and split (``usar-v1/train``), or,
+    for a method with weights per track, a table from each dataset it runs on to the split its
+    weights for that dataset learned from (``"large-v1" = "floorplan-v1/train"``). With a table,
+    it runs on those datasets only."""
+    files: dict[str, str] = Field(default_factory=dict)
+    """Extra files it needs (weights), relative path -> sha256."""
+
+    @field_validator("trained_on")
+    @classmethod
+    def _training_splits(cls, value: str | dict[str, str] | None) -> str | dict[str, str] | None:
+        splits = value.values() if isinstance(value, dict) else [] if value is None else [value]
+        for split in splits:
+            if not re.fullmatch(r"[^/\s]+/[^/\s]+", split):
+                raise ValueError(f"{split!r} is not DATASET/SPLIT, e.g. 'usar-v1/train'")
+            if split.endswith("/test"):
+                raise ValueError(f"{split!r} is a test split: a method never learns from one")
+        return value
+
+    def training_split(self, dataset: str) -> str | None:
+        """The split its weights for ``dataset`` learned from (None: not trained, or no
+        weights for that dataset)."""
+        if isinstance(self.trained_on, dict):
+            return self.trained_on.get(dataset)
+        return self.trained_on
+
+    def meant_for(self, dataset: str) -> bool:
+        """Whether it is meant to run on ``dataset``: untrained, or trained for it."""
+        if not self.trained:
+            return True
+        if isinstance(self.trained_on, dict):
+            return dataset in self.trained_on
+        return (self.trained_on or "").startswith(f"{dataset}/")
+
+    def check_dataset(self, dataset: str, where: Path) -> None:
+        """Refuse a dataset a per-track ``trained_on`` table has no weights for."""
+        if isinstance(self.trained_on, dict) and dataset not in self.trained_on:
+            raise SubmissionError(
+                f"{where}: field 'trained_on' has weights for {', '.join(self.trained_on)}; "
+                f"none for dataset {dataset!r}"
+            )
+
+
+@dataclass(frozen=True)
+class Submission:
+    root: Path
+    manifest: SubmissionManifest
+    factory: PolicyFactory
+
+
+def read_manifest(folder: Path) -> SubmissionManifest:
+    path = folder / MANIFEST_NAME
+    if not folder.is_dir():
+        raise SubmissionError(f"{folder}: not a folder")
+    if not path.is_file():
+        raise SubmissionError(f"{path}: missing; a submission folder holds a {MANIFEST_NAME}")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise SubmissionError(f"{path}: not valid TOML: {exc}") from None
+    try:
+        return SubmissionManifest.model_validate(data)
+    except ValidationError as exc:
+        raise SubmissionError(format_errors(path, exc)) from None
+
+
+def check_files(folder: Path, manifest: SubmissionManifest) -> None:
+    """Every listed file exists inside the folder and matches its sha256."""
+    for rel, expected in manifest.files.items():
+        path = (folder / rel).resolve()
+        if folder.resolve() not in path.parents:
+            raise SubmissionError(
+                f"{folder / MANIFEST_NAME}: field 'files.{rel}' leaves the folder"
+            )
+        if not path.is_file():
+            raise SubmissionError(f"{folder / MANIFEST_NAME}: field 'files.{rel}': file is missing")
+        actual = hashlib.sha256(path.read_bytes()).hexdigest()
+        if actual != expected:
+            raise SubmissionError(
+                f"{path}: sha256 {actual} does not match field 'files.{rel}' ({expected})"
+            )
+
+
+def code_digest(folder: Path, exclude: tuple[str, ...] = ("runs",)) -> str:
+    """sha256 over every file of a submission folder (path and bytes), in sorted order.
+
+    Run records under ``runs/`` and Python caches are left out: they are outputs, not code.
+    """
+    h = hashlib.sha256()
+    root = folder.resolve()
+    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+        rel = path.relative_to(root)
+        if rel.parts[0] in exclude or "__pycache__" in rel.parts or path.suffix == ".pyc":
+            continue
+        h.update(json.dumps(rel.as_posix()).encode())
+        h.update(hashlib.sha256(path.read_bytes()).digest())
+    return h.hexdigest()
+
+
+_IMPORTED: dict[str, str] = {}
+"""Package name -> code digest of the folder when its modules were imported."""
+
+
+def _package_name(folder: Path) -> str:
+    # Stable for a folder (compiled-code caches such as numba's key on the module name), so an
+    # edit of the code is handled by importing the package again, below.
+    where = hashlib.sha256(str(folder.resolve()).encode()).hexdigest()[:12]
+    return f"_mre_submission_{re.sub(r'[^A-Za-z0-9_]', '_', folder.name)}_{where}"
+
+
+def _forget_if_changed(package: str, folder: Path) -> None:
+    """A submission edited within one process is imported afresh, never served from the
+    modules of its old code."""
+    digest = code_digest(folder)
+    if _IMPORTED.get(package, digest) != digest:
+        for name in [m for m in sys.modules if m == package or m.startswith(package + ".")]:
+            del sys.modules[name]
+        importlib.invalidate_caches()
+    _IMPORTED[package] = digest
+
+
+def load_factory(folder: Path, entry_point: str) -> PolicyFactory:
+    """Import ``module:factory`` from the folder, as a package so relative imports work."""
+    module_name, _, attr = entry_point.partition(":")
+    where = f"{folder / MANIFEST_NAME}: field 'entry_point' ({entry_point!r})"
+    if not (folder / (module_name.replace(".", "/") + ".py")).is_file():
+        raise SubmissionError(f"{where}: no file {module_name.replace('.', '/')}.py in {folder}")
+    package = _package_name(folder)
+    _forget_if_changed(package, folder)
+    if package not in sys.modules:
+        pkg = types.ModuleType(package)
+        pkg.__path__ = [str(folder.resolve())]
+        sys.modules[package] = pkg
+    try:
+        module = importlib.import_module(f"{package}.{module_name}")
+    except Exception as exc:
+        raise SubmissionError(f"{where}: importing it raised {exc!r}") from exc
+    factory = getattr(module, attr, None)
+    if not callable(factory):
+        raise SubmissionError(f"{where}: {module_name} has no callable {attr!r}")
+    return factory
+
+
+def load_submission(folder: Path) -> Submission:
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    check_files(folder, manifest)
+    return Submission(folder, manifest, load_factory(folder, manifest.entry_point))

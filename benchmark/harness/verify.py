@@ -1,0 +1,189 @@
+"""``mre-bench verify``: check a run record and replay its episodes from its provenance.
+
+A record verifies when its files parse with every line's checksum intact, it holds exactly the
+episodes its options select, in canonical order, the submission's code still has the recorded
+digest, the dataset still has the recorded manifest digest, and the replayed episodes give the
+same lines, byte for byte.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from benchmark import PACKAGE_ROOT
+from benchmark.api.protocol import PROTOCOL_VERSION
+from benchmark.dataset import Dataset, load_dataset
+from benchmark.harness.records import (
+    EPISODES_FILE,
+    PROVENANCE_FILE,
+    EpisodeLine,
+    Provenance,
+    RecordError,
+    code_digest,
+    read_episodes,
+    read_provenance,
+)
+from benchmark.harness.runner import EpisodePlayer, line_key, select_keys
+from benchmark.harness.submission import read_manifest
+from benchmark.sim.schedule import EpisodeKey
+
+
+@dataclasses.dataclass
+class Verdict:
+    folder: Path
+    checked: int = 0
+    """Episodes replayed."""
+    problems: list[str] = dataclasses.field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def run_folders(path: Path) -> list[Path]:
+    """A run folder itself, or every run folder under a submission's ``runs/``."""
+    if (path / PROVENANCE_FILE).is_file():
+        return [path]
+    found = sorted(p.parent for p in path.glob(f"runs/*/{PROVENANCE_FILE}"))
+    if not found:
+        raise RecordError(f"{path}: no {PROVENANCE_FILE} here nor under {path / 'runs'}")
+    return found
+
+
+def resolve_submission(provenance: Provenance, override: Path | None) -> Path:
+    if override is not None:
+        return override
+    folder = Path(provenance.submission.folder)
+    return folder if folder.is_absolute() else PACKAGE_ROOT / folder
+
+
+def differences(recorded: EpisodeLine, replayed: EpisodeLine) -> list[str]:
+    """Which parts of two lines of the same episode differ, by field name."""
+    out = []
+    if recorded.error != replayed.error:
+        out.append(f"error: recorded {recorded.error!r}, replayed {replayed.error!r}")
+    if recorded.trajectory_sha256 != replayed.trajectory_sha256:
+        out.append("trajectory differs")
+    a, b = dataclasses.asdict(recorded.metrics), dataclasses.asdict(replayed.metrics)
+    for name in a:
+        if a[name] != b[name] and name != "coverage_curve":
+            out.append(f"metrics.{name}: recorded {a[name]!r}, replayed {b[name]!r}")
+    if not out and recorded.to_line() != replayed.to_line():
+        out.append("line bytes differ")
+    return out
+
+
+@dataclasses.dataclass
+class RecordCheck:
+    """A run record read and checked without replaying anything."""
+
+    folder: Path
+    provenance: Provenance
+    lines: list[EpisodeLine]
+    dataset: Dataset
+    keys: list[EpisodeKey]
+    problems: list[str]
+
+
+def inspect_record(folder: Path) -> RecordCheck:
+    """Parse a run record and check it against its dataset: every line's checksum (raises,
+    naming the line), the dataset's digest and files, and completeness (exactly the episodes the
+    options select, in canonical order). Problems are collected, not raised."""
+    provenance = read_provenance(folder)
+    lines, _ = read_episodes(folder)  # a torn or edited line raises, naming its number
+    problems: list[str] = []
+    if provenance.protocol_version != PROTOCOL_VERSION:
+        problems.append(
+            f"{folder / PROVENANCE_FILE}: protocol {provenance.protocol_version}, this benchmark "
+            f"runs {PROTOCOL_VERSION}"
+        )
+    ds = load_dataset(provenance.options.dataset)
+    if ds.manifest_sha256() != provenance.dataset.manifest_sha256:
+        problems.append(f"{ds.root}: dataset manifest differs from the recorded digest")
+    ds.verify_files()
+    keys = select_keys(ds, provenance.options)
+    expected = [line_key(ds, k) for k in keys]
+    got = [line.key for line in lines]
+    if got != expected:
+        missing = [k for k in expected if k not in set(got)]
+        extra = [k for k in got if k not in set(expected)]
+        where = folder / EPISODES_FILE
+        if missing:
+            problems.append(
+                f"{where}: {len(missing)} of {len(expected)} episodes missing "
+                f"(first: {missing[0]}); resume the run to complete it"
+            )
+        if extra:
+            problems.append(f"{where}: {len(extra)} episodes not in the run's options")
+        if not missing and not extra:
+            problems.append(f"{where}: episodes out of canonical order")
+    if provenance.episodes != len(expected):
+        problems.append(
+            f"{folder / PROVENANCE_FILE}: field 'episodes' is {provenance.episodes}, the options "
+            f"select {len(expected)}"
+        )
+    return RecordCheck(folder, provenance, lines, ds, keys, problems)
+
+
+def verify_run(
+    folder: Path,
+    sample: int | None = 20,
+    seed: int = 0,
+    isolated: bool | None = None,
+    submission: Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Verdict:
+    """Verify one run folder; ``sample=None`` replays every episode.
+
+    The sample is drawn with ``np.random.default_rng(seed)``, so the same call checks the same
+    episodes. ``isolated`` overrides the recorded option (the leaderboard replays isolated).
+    """
+    verdict = Verdict(folder)
+    record = inspect_record(folder)
+    provenance, ds, keys = record.provenance, record.dataset, record.keys
+    sub_folder = resolve_submission(provenance, submission)
+    manifest = read_manifest(sub_folder)
+    if manifest != provenance.submission.manifest:
+        verdict.problems.append(f"{sub_folder}: submission.toml differs from the recorded manifest")
+    digest = code_digest(sub_folder)
+    if digest != provenance.submission.code_sha256:
+        verdict.problems.append(
+            f"{sub_folder}: code digest {digest} differs from the recorded "
+            f"{provenance.submission.code_sha256} (code or weights changed since the run)"
+        )
+    verdict.problems.extend(record.problems)
+    if verdict.problems:
+        return verdict  # replaying a record that is already wrong would only repeat it
+
+    by_key = {line.key: line for line in record.lines}
+    chosen = _sample(keys, sample, seed)
+    options = provenance.options
+    if isolated is not None:
+        options = options.model_copy(update={"isolated": isolated})
+    player = EpisodePlayer(sub_folder, manifest.entry_point, ds, options)
+    try:
+        for i, key in enumerate(chosen):
+            text, _, _ = player.play(key)
+            replayed = EpisodeLine.model_validate_json(text)
+            recorded = by_key[line_key(ds, key)]
+            if text != recorded.to_line():
+                diff = "; ".join(differences(recorded, replayed))
+                verdict.problems.append(f"episode {json.dumps(recorded.key)}: {diff}")
+            verdict.checked += 1
+            if progress is not None:
+                progress(i + 1, len(chosen))
+    finally:
+        player.close()
+    return verdict
+
+
+def _sample(keys: list[EpisodeKey], sample: int | None, seed: int) -> list[EpisodeKey]:
+    if sample is None or sample >= len(keys):
+        return keys
+    picked = np.random.default_rng(seed).choice(len(keys), size=sample, replace=False)
+    return [keys[i] for i in sorted(picked.tolist())]

@@ -1,0 +1,4 @@
+"""Speed measurements: ``simulator`` (team-steps per second of the simulator and the runner's
+overhead, ``mre-bench perf``) and ``tracks`` (per track and map size, ``mre-bench dataset speed``).
+Built on everything below the command line; imported only by it.
+"""

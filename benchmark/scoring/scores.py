@@ -1,0 +1,390 @@
+"""``mre-bench score``: run records in, a versioned scores file out.
+
+Only complete records of the full protocol of a frozen dataset are scored; anything else is
+refused with every reason listed. Scores are per submission, dataset and condition: the mean of
+each metric with its stratified bootstrap interval (seeded per submission, condition and
+metric, so the same records always give the same numbers), and the paired difference to the
+reference method (Nearest Frontier) over identical episodes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import zlib
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from benchmark.dataset import DatasetError
+from benchmark.harness.records import EpisodeLine, RecordError
+from benchmark.harness.runner import default_options
+from benchmark.harness.verify import RecordCheck, inspect_record
+from benchmark.scoring.stats import Estimate, mean_ci, paired, rank_groups
+from benchmark.sim.metrics import EpisodeMetrics, step_distances
+from benchmark.sim.trajectory import Trajectory
+from benchmark.validation import format_errors
+
+SCORES_VERSION = 1
+SCORES_FILE = "scores.json"
+REFERENCE = "nearest_frontier"
+RANK_METRIC = "steps"
+SEED = 20261214
+COVERAGE_POINTS = 41
+"""Team-distance grid of the coverage-against-distance curves (the thesis' figure 23)."""
+
+
+def _time_to(level: float) -> Callable[[EpisodeMetrics, int], float]:
+    def read(m: EpisodeMetrics, t_max: int) -> float:
+        step = m.time_to[level]
+        return float(t_max if step is None else step)  # censored at T_max: never reached
+
+    return read
+
+
+def _as_scored(line: EpisodeLine, t_max: int) -> EpisodeMetrics:
+    """A failed episode scores as one that never finished: steps and every time-to at T_max,
+    not completed (its truncated steps would otherwise reward a method for crashing early)."""
+    m = line.metrics
+    if line.error is None:
+        return m
+    return dataclasses.replace(
+        m, steps=t_max, completed=False, time_to=dict.fromkeys(m.time_to, None)
+    )
+
+
+# name -> (how to read it from an episode's metrics, higher is better, what it means)
+METRICS: dict[str, tuple[Callable[[EpisodeMetrics, int], float], bool, str]] = {
+    "steps": (lambda m, t: float(m.steps), False, "steps to full coverage (T_max if never)"),
+    "distance": (lambda m, t: m.distance, False, "team distance travelled"),
+    "local_interactions": (
+        lambda m, t: float(m.local_interactions), False, "times a pair came into range",
+    ),
+    "contact_steps": (lambda m, t: float(m.contact_steps), False, "pair-steps in range"),
+    "objective": (lambda m, t: m.objective, True, "thesis eq. 4, coverage per distance"),
+    "completion": (lambda m, t: float(m.completed), True, "share of episodes completed"),
+    "time_to_50": (_time_to(0.5), False, "steps to 50 % coverage"),
+    "time_to_90": (_time_to(0.9), False, "steps to 90 % coverage"),
+    "time_to_100": (_time_to(1.0), False, "steps to 100 % coverage (T_max if never)"),
+}  # fmt: skip
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Interval(_Strict):
+    mean: float
+    low: float
+    high: float
+
+
+class PairedScore(_Strict):
+    difference: Interval
+    """Mean of (this method - reference) over identical episodes, with its interval."""
+    relative: float
+    won: float
+    """Share of episodes where this method is strictly better."""
+    tied: float
+    distinguishable: bool
+
+
+class MetricScore(_Strict):
+    estimate: Interval
+    vs_reference: PairedScore | None
+    per_map: list[float]
+    """Mean over each map's episodes, by map index."""
+
+
+class CoverageCurve(_Strict):
+    distance: list[float]
+    mean: list[float]
+    low: list[float]
+    high: list[float]
+
+
+class ConditionScores(_Strict):
+    condition: str
+    p_comm: float
+    episodes: int
+    failed: int
+    metrics: dict[str, MetricScore]
+    coverage_by_distance: CoverageCurve
+
+
+class Entry(_Strict):
+    name: str
+    version: str
+    description: str
+    authors: list[str]
+    paper: str | None
+    code: str | None
+    trained: bool
+    trained_on: str | None
+    """The split its weights for this entry's dataset learned from."""
+    dataset: str
+    split: str
+    record: str
+    """The run folder, relative to the scored root."""
+    code_sha256: str
+    dataset_manifest_sha256: str
+    protocol_version: str
+    package_version: str
+    git_commit: str | None
+    libraries: dict[str, str]
+    finished: str | None
+    conditions: list[ConditionScores]
+
+
+class RankRow(_Strict):
+    rank: int
+    name: str
+    tied_with_previous: bool
+    """Not distinguishable (95 %) from the method ranked just above."""
+    mean: float
+    low: float
+    high: float
+
+
+class Ranking(_Strict):
+    dataset: str
+    condition: str
+    metric: str
+    rows: list[RankRow]
+
+
+class Refusal(_Strict):
+    record: str
+    reasons: list[str]
+
+
+class Scores(_Strict):
+    scores_version: int = SCORES_VERSION
+    package_version: str
+    seed: int
+    reference: str
+    metrics: dict[str, str]
+    """Metric name -> what it means (and which way is better)."""
+    entries: list[Entry]
+    rankings: list[Ranking]
+    refused: list[Refusal]
+
+
+# ------------------------------------------------------------------------------ scoring
+
+
+def find_records(root: Path) -> list[Path]:
+    """Every run folder under ``root`` (``*/runs/*/provenance.json``), or ``root`` itself."""
+    if (root / "provenance.json").is_file():
+        return [root]
+    return sorted(p.parent for p in root.glob("*/runs/*/provenance.json"))
+
+
+def _rng(*parts: str | int) -> np.random.Generator:
+    words = [zlib.crc32(p.encode()) if isinstance(p, str) else int(p) for p in parts]
+    return np.random.default_rng([SEED, *words])
+
+
+def _interval(e: Estimate) -> Interval:
+    return Interval(mean=e.mean, low=e.low, high=e.high)
+
+
+def _arrays(check: RecordCheck) -> dict[str, dict[str, np.ndarray]]:
+    """condition -> metric -> float[maps, episodes per map], in canonical order."""
+    t_max = check.dataset.rules.t_max
+    n_maps = len(check.provenance.options.maps)
+    out: dict[str, dict[str, np.ndarray]] = {}
+    by_condition: dict[str, list[EpisodeLine]] = {}
+    for line in check.lines:
+        by_condition.setdefault(line.condition, []).append(line)
+    for condition, lines in by_condition.items():
+        out[condition] = {
+            name: np.array([read(_as_scored(line, t_max), t_max) for line in lines]).reshape(
+                n_maps, -1
+            )
+            for name, (read, _, _) in METRICS.items()
+        }
+    return out
+
+
+def _coverage_curve(lines: list[EpisodeLine], max_distance: float, name: str) -> CoverageCurve:
+    """Mean coverage reached by each team distance, with a stratified bootstrap band."""
+    grid = np.linspace(0.0, max_distance, COVERAGE_POINTS)
+    curves = []
+    for line in lines:
+        traj = Trajectory.from_compact(line.trajectory.model_dump())
+        distance = np.cumsum(step_distances(traj.positions).sum(axis=1))
+        coverage = traj.known / traj.n_explorable
+        # Past the episode's end the team stops: coverage stays at its last value.
+        curves.append(np.interp(grid, distance, coverage, right=coverage[-1]))
+    stacked = np.array(curves)  # episodes x grid
+    n_maps = len({line.map for line in lines})
+    shaped = stacked.reshape(n_maps, -1, COVERAGE_POINTS)  # maps x episodes x grid
+    rng = _rng(name, "coverage")
+    picks = rng.integers(0, shaped.shape[1], size=(500, *shaped.shape[:2]))
+    boots = np.take_along_axis(shaped[None], picks[..., None], axis=2).mean(axis=(1, 2))
+    low, high = np.quantile(boots, [0.025, 0.975], axis=0)
+    return CoverageCurve(
+        distance=grid.tolist(), mean=stacked.mean(axis=0).tolist(), low=low.tolist(),
+        high=high.tolist(),
+    )  # fmt: skip
+
+
+def _refusals(check: RecordCheck) -> list[str]:
+    reasons = list(check.problems)
+    full = default_options(check.dataset, check.provenance.options.split)
+    asked = check.provenance.options.model_copy(
+        update={
+            "isolated": False,
+            "decision_timeout": full.decision_timeout,
+            "memory_mb": full.memory_mb,
+        }
+    )
+    if asked != full:
+        reasons.append("not the full protocol (a subset of conditions, starts, replicates or maps)")
+    return reasons
+
+
+def score(root: Path, progress: Callable[[str], None] | None = None) -> Scores:
+    """Score every run record under ``root``; refused records are listed with their reasons."""
+    from importlib import metadata
+
+    checks: list[RecordCheck] = []
+    refused: list[Refusal] = []
+    seen: dict[tuple[str, str, str], str] = {}
+    for folder in find_records(root):
+        rel = _relative(folder, root)
+        if progress is not None:
+            progress(rel)
+        try:
+            check = inspect_record(folder)
+        except (RecordError, DatasetError, ValidationError, OSError) as exc:
+            text = format_errors(folder, exc) if isinstance(exc, ValidationError) else str(exc)
+            refused.append(Refusal(record=rel, reasons=[text]))
+            continue
+        reasons = _refusals(check)
+        p = check.provenance
+        ident = (p.submission.name, p.options.dataset, p.options.split)
+        if ident in seen:
+            reasons.append(
+                f"a second record of {ident[0]} on {ident[1]} {ident[2]} ({seen[ident]})"
+            )
+        if reasons:
+            refused.append(Refusal(record=rel, reasons=reasons))
+            continue
+        seen[ident] = rel
+        checks.append(check)
+
+    arrays = {
+        (c.provenance.submission.name, c.provenance.options.dataset): _arrays(c) for c in checks
+    }
+    entries = [_entry(c, root, arrays) for c in checks]
+    rankings = _rankings(checks, arrays)
+    return Scores(
+        package_version=metadata.version("mre-bench"),
+        seed=SEED,
+        reference=REFERENCE,
+        metrics={
+            name: f"{what} ({'higher' if up else 'lower'} is better)"
+            for name, (_, up, what) in METRICS.items()
+        },
+        entries=entries,
+        rankings=rankings,
+        refused=refused,
+    )
+
+
+def _relative(folder: Path, root: Path) -> str:
+    try:
+        return folder.resolve().relative_to(root.resolve()).as_posix()
+    except ValueError:
+        return folder.as_posix()
+
+
+def _entry(check: RecordCheck, root: Path, arrays: dict) -> Entry:
+    p = check.provenance
+    name, dataset = p.submission.name, p.options.dataset
+    mine = arrays[name, dataset]
+    reference = arrays.get((REFERENCE, dataset))
+    conditions = []
+    max_distance = max(line.metrics.distance for line in check.lines)
+    for cond in check.dataset.conditions:
+        if cond.name not in mine:
+            continue
+        lines = [line for line in check.lines if line.condition == cond.name]
+        metrics = {}
+        for metric, (_, up, _) in METRICS.items():
+            values = mine[cond.name][metric]
+            vs = None
+            if reference is not None and name != REFERENCE:
+                pr = paired(
+                    values, reference[cond.name][metric], _rng(name, cond.name, metric, 1), up
+                )
+                vs = PairedScore(
+                    difference=_interval(pr.difference), relative=pr.relative, won=pr.won,
+                    tied=pr.tied, distinguishable=pr.distinguishable,
+                )  # fmt: skip
+            metrics[metric] = MetricScore(
+                estimate=_interval(mean_ci(values, _rng(name, cond.name, metric))),
+                vs_reference=vs,
+                per_map=values.mean(axis=1).tolist(),
+            )
+        conditions.append(
+            ConditionScores(
+                condition=cond.name,
+                p_comm=cond.p_comm,
+                episodes=len(lines),
+                failed=sum(line.error is not None for line in lines),
+                metrics=metrics,
+                coverage_by_distance=_coverage_curve(lines, max_distance, f"{name}/{cond.name}"),
+            )
+        )
+    last = p.sessions[-1]
+    m = p.submission.manifest
+    return Entry(
+        name=name, version=m.version, description=m.description, authors=list(m.authors),
+        paper=m.paper, code=m.code, trained=m.trained, trained_on=m.training_split(dataset),
+        dataset=dataset, split=p.options.split, record=_relative(check.folder, root),
+        code_sha256=p.submission.code_sha256, dataset_manifest_sha256=p.dataset.manifest_sha256,
+        protocol_version=p.protocol_version, package_version=p.package_version,
+        git_commit=last.git_commit, libraries=last.libraries, finished=last.finished,
+        conditions=conditions,
+    )  # fmt: skip
+
+
+def _rankings(checks: Iterable[RecordCheck], arrays: dict) -> list[Ranking]:
+    by_dataset: dict[str, list[RecordCheck]] = {}
+    for c in checks:
+        by_dataset.setdefault(c.provenance.options.dataset, []).append(c)
+    rankings = []
+    _, up, _ = METRICS[RANK_METRIC]
+    for dataset, group in sorted(by_dataset.items()):
+        names = [c.provenance.submission.name for c in group]
+        for cond in group[0].dataset.conditions:
+            scores = {n: arrays[n, dataset][cond.name][RANK_METRIC] for n in names}
+            ranked = rank_groups(names, scores, _rng(dataset, cond.name, "rank"), up)
+            rows = []
+            for rank, name, tied in ranked:
+                est = mean_ci(scores[name], _rng(name, cond.name, RANK_METRIC))
+                rows.append(RankRow(rank=rank, name=name, tied_with_previous=tied,
+                                    mean=est.mean, low=est.low, high=est.high))  # fmt: skip
+            rankings.append(Ranking(dataset=dataset, condition=cond.name, metric=RANK_METRIC,
+                                    rows=rows))  # fmt: skip
+    return rankings
+
+
+def write_scores(scores: Scores, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(scores.model_dump_json(indent=1) + "\n", encoding="utf-8")
+    tmp.replace(path)
+
+
+def read_scores(path: Path) -> Scores:
+    try:
+        return Scores.model_validate_json(path.read_bytes())
+    except FileNotFoundError:
+        raise RecordError(f"{path}: missing; run `mre-bench score submissions/` first") from None
+    except ValidationError as exc:
+        raise RecordError(format_errors(path, exc)) from None

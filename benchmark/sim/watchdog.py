@@ -1,0 +1,70 @@
+"""A per-decision time limit for policies that run in this process.
+
+A daemon thread watches a deadline that the episode loop sets before each ``act()`` call; when a
+call runs past it, the thread signals the main thread, whose handler raises
+:class:`DecisionTimeout` inside the policy. Arming costs one clock read per decision, so the fast
+path stays fast. Python code is interrupted between bytecodes; a policy stuck inside one long C
+call is not, which is why untrusted code runs under :mod:`benchmark.harness.isolation` instead.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from types import FrameType
+
+_SIGNAL = signal.SIGUSR1
+
+
+class DecisionTimeout(Exception):
+    """A policy's decision ran past its time limit."""
+
+
+class DecisionTimer:
+    """Use as a context manager around an episode; :meth:`arm` before, :meth:`disarm` after."""
+
+    def __init__(self, limit: float) -> None:
+        self.limit = limit
+        self.deadline = 0.0
+        self._stop = threading.Event()
+        self._main = threading.main_thread().ident
+        self._thread: threading.Thread | None = None
+        self._previous: object = None
+        self.active = threading.current_thread() is threading.main_thread()
+
+    def __enter__(self) -> DecisionTimer:
+        if self.active:  # signals reach only the main thread; elsewhere there is no limit
+            self._previous = signal.signal(_SIGNAL, self._expire)
+            self._thread = threading.Thread(target=self._watch, daemon=True, name="decision-timer")
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.deadline = 0.0
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+            signal.signal(_SIGNAL, self._previous)  # type: ignore[arg-type]
+
+    def arm(self) -> None:
+        self.deadline = time.monotonic() + self.limit
+
+    def disarm(self) -> None:
+        self.deadline = 0.0
+
+    def _watch(self) -> None:
+        tick = min(0.05, self.limit / 4)
+        fired = 0.0
+        while not self._stop.wait(tick):
+            deadline = self.deadline
+            if deadline and deadline != fired and time.monotonic() > deadline:
+                fired = deadline
+                signal.pthread_kill(self._main, _SIGNAL)  # type: ignore[arg-type]
+
+    def _expire(self, signum: int, frame: FrameType | None) -> None:
+        # The decision may have ended between the check and the signal: then there is nothing
+        # to stop, and raising would hit the simulator instead of the policy.
+        if self.deadline and time.monotonic() > self.deadline:
+            self.deadline = 0.0
+            raise DecisionTimeout(f"no answer within {self.limit:g} s (stopped)")
