@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from benchmark import render
 from benchmark.api.protocol import USAR_CONDITIONS, Condition, Rules, corner_starts
-from benchmark.render import figures as render
 from benchmark.sim.episode import EpisodeSpec, run_episode
 from benchmark.sim.maps import explorable_mask, generate_cluttered
 from benchmark.sim.metrics import step_distances
@@ -333,7 +333,7 @@ def test_rendering_leaves_matplotlib_settings_alone(
 def test_rendering_never_imports_pyplot(tmp_path: Path) -> None:
     code = (
         "import sys\nfrom pathlib import Path\nimport numpy as np\n"
-        "from benchmark.render.figures import save_map_png\n"
+        "from benchmark.render import save_map_png\n"
         f"save_map_png(np.zeros((4, 4), dtype=np.int8), Path({str(tmp_path / 'm.png')!r}))\n"
         "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot was imported'\n"
     )

@@ -115,7 +115,7 @@ def episode(
         table.add_row("wall time", f"{wall:.3f} s")
         stdout.print(table)
     if png is not None or gif is not None:
-        from benchmark.render import figures as render
+        from benchmark import render
 
         if png is not None:
             title = table_title(sub, key)

@@ -177,7 +177,7 @@ def show(
                 ds.root.joinpath(ds.record(split, map_index).path).read_text(), end="", markup=False
             )
         else:
-            from benchmark.render.figures import save_map_png
+            from benchmark.render import save_map_png
 
             save_map_png(grid, png, title=f"{m.id} {split} map {map_index}")
             out.print(f"wrote {png}")
@@ -398,7 +398,7 @@ def sheet(
     columns: Annotated[int, typer.Option(min=1, help="Maps per row.")] = 5,
 ) -> None:
     """A sheet of a split's maps side by side (the figures of docs/datasets.md)."""
-    from benchmark.render.figures import save_map_sheet
+    from benchmark.render import save_map_sheet
 
     ds = _load(name)
     if split not in SPLITS:

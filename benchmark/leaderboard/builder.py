@@ -450,7 +450,7 @@ class _Replayer:
 
 @dataclass(frozen=True, eq=False)
 class GifJob:
-    """One replay to draw: what :func:`benchmark.render.figures.save_episode_gif` needs."""
+    """One replay to draw: what :func:`benchmark.render.save_episode_gif` needs."""
 
     grid: np.ndarray
     trajectory: Trajectory
@@ -460,7 +460,7 @@ class GifJob:
 
 
 def draw_gif(job: GifJob) -> None:
-    from benchmark.render.figures import save_episode_gif
+    from benchmark.render import save_episode_gif
 
     save_episode_gif(job.grid, job.trajectory, job.path, fps=REPLAY_FPS,
                      max_frames=REPLAY_MAX_FRAMES, known_frames=job.known_frames)  # fmt: skip
