@@ -1,5 +1,5 @@
 """Deprecated alias of :mod:`benchmark.api.policy`, kept so that submissions written against
-MRE-Bench 1.x keep working; import from ``benchmark.api`` instead. Removed in 2.0."""
+the 0.1 layout keep working; import from ``benchmark.api`` instead. Removed in 1.0."""
 
 from benchmark.api.policy import *  # noqa: F403
 from benchmark.api.policy import __all__ as __all__

@@ -9,7 +9,8 @@ and all tooling are built on top of it. The common names are re-exported here, s
 ``from benchmark.api import Action, Observation, nearest_frontier`` works.
 
 ``benchmark.policy``, ``benchmark.planning``, ``benchmark.protocol`` and ``benchmark.geometry``
-are deprecated aliases of these modules, kept for submissions written against 1.x.
+are deprecated aliases of these modules, kept for submissions written against the
+0.1 layout until the 1.0 release.
 """
 
 from benchmark.api.geometry import bresenham, interior_table, line_cells, offsets

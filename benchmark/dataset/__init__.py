@@ -2,7 +2,9 @@
 
 ``load_dataset("usar-v1")`` gives a :class:`Dataset` whose :meth:`Dataset.episode` builds the
 :class:`benchmark.sim.episode.EpisodeSpec` of any episode of the protocol. ``docs/datasets.md``
-describes the format, the generator, and the rule that a frozen dataset never changes.
+describes the format, the generator, and the rule that a frozen dataset never changes. Built on
+the simulator (maps, schedules, episode specs); imported by the harness, the environments and
+everything above them, never by the simulator.
 """
 
 from benchmark.dataset.generate import (

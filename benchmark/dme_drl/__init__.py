@@ -4,5 +4,7 @@
 actor sees; ``model``: the actor and critic networks; ``controller``: a robot's decision loop,
 shared by training and evaluation; ``replay`` and ``maddpg``: the learning algorithm; ``config``:
 the training configuration; ``train``: the training loop; ``curves``: its plots; ``compare``: the
-learned actor against its untrained and random-direction controls.
+learned actor against its untrained and random-direction controls. It trains on
+``benchmark.envs`` and uses the harness, scoring and leaderboard plots; only the command line and
+the bundled ``baselines/dme_drl`` submission import it.
 """
