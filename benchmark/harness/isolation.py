@@ -1,25 +1,33 @@
-"""Policies in processes of their own: the boundary for code that is not trusted.
+"""Policies in sandboxes of their own: the boundary for code that is not trusted.
 
-Each robot's policy runs in a separate interpreter (``spawn``) that receives only observations;
-no world object, ground truth or other policy exists in its memory. Answers come back as JSON
-text, never as pickles, so a hostile policy cannot run code in the simulator's process. Each
-decision has a time limit and each process a memory limit.
+Each robot's policy runs in a bubblewrap sandbox (:mod:`benchmark.harness.sandbox`) served by
+:mod:`benchmark.harness.policy_host`, which forks a fresh process for every episode and kills
+whatever it started when the episode ends. The simulator's process sends observations and reads
+answers as JSON text, never pickles, so a hostile policy cannot run code here. Each decision has
+a time limit, each episode's setup a time limit, each process resource limits, and what a policy
+prints is kept per episode (capped) instead of reaching the terminal. Where no sandbox can be
+built, an :class:`IsolatedRunner` refuses to start; it never falls back to weaker isolation.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
-import multiprocessing as mp
-import resource
+import socket
+import subprocess
+import sys
+import tempfile
 from multiprocessing.connection import Connection
 from pathlib import Path
-from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from benchmark.api.policy import Action, Observation, PolicyError, RobotContext
+from benchmark.harness.policy_output import OutputCapture
+from benchmark.harness.sandbox import Limits, bwrap_command, numba_seed, require_sandbox
+from benchmark.harness.submission import digest_files
 from benchmark.sim.episode import (
     EpisodeResult,
     EpisodeSpec,
@@ -29,7 +37,8 @@ from benchmark.sim.episode import (
     robot_contexts,
 )
 
-_START_TIMEOUT_S = 120.0
+SETUP_TIMEOUT_S = 120.0
+"""Default bound on starting a sandbox and on building one robot's policy for an episode."""
 
 
 def _context_fields(ctx: RobotContext, seed: np.random.SeedSequence) -> dict[str, Any]:
@@ -59,94 +68,91 @@ def _obs_fields(obs: Observation) -> tuple:
     )
 
 
-def _plain(value: object) -> object:
-    return int(value) if isinstance(value, np.integer) else value
+class _Sandbox:
+    """One robot's sandbox: its policy host, the socket to it, and what it prints."""
 
-
-def _serve(conn: Connection, folder: str, entry_point: str, memory_bytes: int | None) -> None:
-    """The policy process: build policies on request, answer each observation with JSON."""
-    if memory_bytes:
-        resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
-    from benchmark.harness.submission import load_factory
-
-    factory = load_factory(Path(folder), entry_point)
-    policy = None
-    while True:
-        request = conn.recv()
-        if request is None:
-            return
-        kind, payload = request
-        try:
-            if kind == "new":
-                seed = payload.pop("seed")
-                rng = np.random.Generator(np.random.PCG64(seed))
-                policy = factory(RobotContext(**payload, rng=rng))
-                conn.send_bytes(b'{"ok":true}')
-                continue
-            fields = list(payload)
-            fields[3].flags.writeable = False
-            fields[6] = MappingProxyType(fields[6])
-            action = policy.act(Observation(*fields))  # type: ignore[union-attr]
-            if not isinstance(action, Action):
-                reply: dict[str, Any] = {
-                    "error": f"act() returned {type(action).__name__}, not an Action"
-                }
-            else:
-                # Only numpy integers are made plain; anything else goes back as it is, so the
-                # simulator's own check judges what the policy really returned.
-                goal: object = action.goal
-                if isinstance(goal, tuple | list):
-                    goal = [_plain(v) for v in goal]
-                reply = {"move": _plain(action.move), "goal": goal, "message": action.message}
-            text = json.dumps(reply, allow_nan=False)
-        except Exception as exc:
-            text = json.dumps(
-                {"error": f"{'act()' if kind == 'obs' else 'factory'} raised {exc!r}"}
-            )
-        conn.send_bytes(text.encode())
-
-
-class _Host:
-    """One policy process and its pipe."""
-
-    def __init__(self, folder: Path, entry_point: str, memory_bytes: int | None) -> None:
-        ctx = mp.get_context("spawn")
-        self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(
-            target=_serve, args=(child, str(folder), entry_point, memory_bytes), daemon=True
+    def __init__(self, runner: IsolatedRunner) -> None:
+        ours, theirs = socket.socketpair()
+        fd = theirs.fileno()
+        host = [sys.executable, "-P", "-m", "benchmark.harness.policy_host", str(fd)]
+        host += [str(runner.folder), runner.entry_point, runner.host_limits]
+        command = bwrap_command(runner.folder, runner.files, runner.seed, runner.limits, host)
+        self.proc = subprocess.Popen(
+            command,
+            pass_fds=(fd,),
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
         )
-        self.proc.start()
-        child.close()
+        theirs.close()
+        self.conn = Connection(ours.detach())
+        assert self.proc.stdout is not None
+        self.output = OutputCapture(self.proc.stdout, runner.output_bytes)
+        self.in_episode = False
+        self.receive(runner.setup_timeout, -1, 0, "starting the sandbox")
+
+    def receive(self, timeout: float, robot: int, step: int, doing: str) -> dict[str, Any]:
+        if not self.conn.poll(timeout):
+            self.kill()
+            raise PolicyError(robot, step, f"no answer within {timeout:g} s {doing} (stopped)")
+        try:
+            reply = json.loads(self.conn.recv_bytes(1 << 20))
+        except (EOFError, OSError, ValueError):
+            self.kill()
+            raise PolicyError(
+                robot, step, f"policy sandbox died {doing} (exit code {self.proc.poll()})"
+            ) from None
+        if not isinstance(reply, dict):
+            self.kill()
+            raise PolicyError(robot, step, f"policy sandbox answered {reply!r} {doing}")
+        return reply
 
     def ask(self, request: tuple, timeout: float, robot: int, step: int) -> dict[str, Any]:
         self.conn.send(request)
-        if not self.conn.poll(timeout):
-            self.kill()
-            raise PolicyError(robot, step, f"no answer within {timeout:g} s (stopped)")
-        try:
-            reply = json.loads(self.conn.recv_bytes(1 << 20))
-        except (EOFError, OSError):
-            self.proc.join(1)
-            raise PolicyError(
-                robot, step, f"policy process died (exit code {self.proc.exitcode})"
-            ) from None
+        reply = self.receive(timeout, robot, step, "to a decision" if step else "building it")
+        if reply.get("ended"):
+            # The episode's process is gone (it exited, or broke a limit); the host is ready again.
+            self.in_episode = False
+            why = reply.get("reason") or "the policy process exited"
+            raise PolicyError(robot, step, str(why))
         if "error" in reply:
             raise PolicyError(robot, step, str(reply["error"]))
         return reply
 
+    def end_episode(self, timeout: float) -> None:
+        """Stop the episode's process and wait until the host has cleaned up after it."""
+        if not self.in_episode:
+            return
+        self.in_episode = False
+        try:
+            self.conn.send(("end",))
+            while not self.receive(timeout, -1, 0, "ending the episode").get("ended"):
+                pass
+        except (PolicyError, OSError):
+            self.kill()
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
     def kill(self) -> None:
-        if self.proc.is_alive():
+        if self.proc.poll() is None:
             self.proc.kill()
-        self.proc.join(5)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.proc.wait(5)
         self.conn.close()
+        self.output.close()
 
 
 class IsolatedRunner:
-    """Runs episodes with every robot's policy in its own process; reuse it across episodes.
+    """Runs episodes with every robot's policy in a sandbox of its own; reuse it across episodes.
 
-    ``decision_timeout`` bounds each ``act()`` call, ``memory_bytes`` each process' address space.
-    A process that hangs, dies or overruns is stopped, the episode is recorded as failed, and
-    fresh processes serve the next episode.
+    ``decision_timeout`` bounds each ``act()`` call, ``setup_timeout`` starting a sandbox and
+    building a policy, ``memory_bytes`` (and ``limits``) each policy process. A sandbox that hangs,
+    dies or overruns is stopped, the episode is recorded as failed, and a fresh sandbox serves the
+    next one. ``outputs`` holds, after each episode, what each robot's policy printed (at most
+    ``output_bytes``, then a truncation marker). Raises :class:`SandboxUnavailable` where no
+    sandbox can be built.
     """
 
     def __init__(
@@ -155,10 +161,27 @@ class IsolatedRunner:
         entry_point: str,
         decision_timeout: float = 5.0,
         memory_bytes: int | None = 4 << 30,
+        setup_timeout: float = SETUP_TIMEOUT_S,
+        limits: Limits | None = None,
+        output_bytes: int = 64 << 10,
     ) -> None:
-        self.folder, self.entry_point = Path(folder), entry_point
-        self.decision_timeout, self.memory_bytes = decision_timeout, memory_bytes
-        self.hosts: list[_Host] = []
+        require_sandbox()
+        self.folder, self.entry_point = Path(folder).resolve(), entry_point
+        self.decision_timeout, self.setup_timeout = decision_timeout, setup_timeout
+        self.limits = dataclasses.replace(limits or Limits(), memory_bytes=memory_bytes)
+        self.output_bytes = output_bytes
+        self.files = digest_files(self.folder)
+        self._stage = tempfile.TemporaryDirectory(prefix="mre-numba-")
+        self.seed = numba_seed(self.folder, Path(self._stage.name))
+        fields = dataclasses.asdict(self.limits)
+        fields["preload_torch"] = any(
+            "torch" in (self.folder / p).read_text(errors="replace")
+            for p in self.files
+            if p.suffix == ".py"
+        )
+        self.host_limits = json.dumps(fields)
+        self.sandboxes: list[_Sandbox] = []
+        self.outputs: dict[int, str] = {}
 
     def __enter__(self) -> IsolatedRunner:
         return self
@@ -167,30 +190,48 @@ class IsolatedRunner:
         self.close()
 
     def close(self) -> None:
-        for host in self.hosts:
-            if host.proc.is_alive():
+        for box in self.sandboxes:
+            if box.alive():
                 with contextlib.suppress(OSError):
-                    host.conn.send(None)
-            host.kill()
-        self.hosts = []
+                    box.conn.send(None)
+            box.kill()
+        self.sandboxes = []
+        self._stage.cleanup()
+
+    def _ready(self, n: int) -> None:
+        if len(self.sandboxes) != n:
+            for box in self.sandboxes:
+                box.kill()
+            self.sandboxes = []
+        for i in range(n):
+            if i < len(self.sandboxes) and self.sandboxes[i].alive():
+                continue
+            box = _Sandbox(self)
+            if i < len(self.sandboxes):
+                self.sandboxes[i] = box
+            else:
+                self.sandboxes.append(box)
 
     def run(self, spec: EpisodeSpec, record_maps: bool = False) -> EpisodeResult:
         world = make_world(spec, record_maps)
-        n = spec.rules.n_robots
-        if len(self.hosts) != n or not all(h.proc.is_alive() for h in self.hosts):
-            self.close()
-            self.hosts = [_Host(self.folder, self.entry_point, self.memory_bytes) for _ in range(n)]
+        error: str | None = None
         try:
-            for ctx, seed, host in zip(
-                robot_contexts(spec), spec.policy_seeds, self.hosts, strict=True
+            self._ready(spec.rules.n_robots)
+            for ctx, seed, box in zip(
+                robot_contexts(spec), spec.policy_seeds, self.sandboxes, strict=True
             ):
-                host.ask(("new", _context_fields(ctx, seed)), _START_TIMEOUT_S, ctx.robot, 0)
+                box.in_episode = True
+                box.ask(("new", _context_fields(ctx, seed)), self.setup_timeout, ctx.robot, 0)
         except PolicyError as exc:
-            self.close()
-            return finish(world, str(exc), record_maps)
-        error = play(world, _RemoteTeam(self))
-        if error is not None:
-            self.close()
+            error = str(exc)
+        if error is None:
+            error = play(world, _RemoteTeam(self))
+        for box in self.sandboxes:
+            box.end_episode(self.setup_timeout)
+        self.outputs = {
+            robot: box.output.take() if box.alive() else box.output.take_all()
+            for robot, box in enumerate(self.sandboxes)
+        }
         return finish(world, error, record_maps)
 
 
@@ -199,7 +240,7 @@ class _RemoteTeam:
         self.runner = runner
 
     def act(self, robot: int, obs: Observation) -> object:
-        reply = self.runner.hosts[robot].ask(
+        reply = self.runner.sandboxes[robot].ask(
             ("obs", _obs_fields(obs)), self.runner.decision_timeout, robot, obs.step
         )
         goal = reply.get("goal")
