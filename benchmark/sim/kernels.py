@@ -166,18 +166,25 @@ def exchange(
         if down[i]:
             radio_until[i] = step + down_steps - 1
     if exchanged:
-        before = maps.copy()
-        for p in range(pairs.shape[0]):
-            if not (exchanged >> p) & 1:
-                continue
-            i, j = pairs[p, 0], pairs[p, 1]
-            for t in range(maps.shape[1]):
-                if maps[i, t] == -1 and before[j, t] != -1:
-                    maps[i, t] = before[j, t]
-                if maps[j, t] == -1 and before[i, t] != -1:
-                    maps[j, t] = before[i, t]
-            seen_pos[i, j, 0], seen_pos[i, j, 1] = pos[j, 0], pos[j, 1]
-            seen_pos[j, i, 0], seen_pos[j, i, 1] = pos[i, 0], pos[i, 1]
-            seen_at[i, j] = step
-            seen_at[j, i] = step
+        merge_exchanged(pos, maps, pairs, exchanged, step, seen_pos, seen_at)
     return in_range, exchanged, failed
+
+
+@njit(cache=True)
+def merge_exchanged(pos, maps, pairs, exchanged, step, seen_pos, seen_at):
+    """Merge the maps of every pair in the ``exchanged`` bitmask, from copies made before any
+    merge, and note where and when each saw the other; in place, returns nothing."""
+    before = maps.copy()
+    for p in range(pairs.shape[0]):
+        if not (exchanged >> p) & 1:
+            continue
+        i, j = pairs[p, 0], pairs[p, 1]
+        for t in range(maps.shape[1]):
+            if maps[i, t] == -1 and before[j, t] != -1:
+                maps[i, t] = before[j, t]
+            if maps[j, t] == -1 and before[i, t] != -1:
+                maps[j, t] = before[i, t]
+        seen_pos[i, j, 0], seen_pos[i, j, 1] = pos[j, 0], pos[j, 1]
+        seen_pos[j, i, 0], seen_pos[j, i, 1] = pos[i, 0], pos[i, 1]
+        seen_at[i, j] = step
+        seen_at[j, i] = step

@@ -26,6 +26,26 @@ from benchmark.sim.trajectory import Trajectory
 _NO_MESSAGES: MappingProxyType[int, Any] = MappingProxyType({})
 
 
+def _check_inputs(
+    grid: np.ndarray, starts: Sequence[Cell], rules: Rules, schedule: FailureSchedule
+) -> None:
+    """Refuse starts, a map or a schedule that do not fit the rules."""
+    if len(starts) != rules.n_robots:
+        raise ValueError(f"{len(starts)} start cells for {rules.n_robots} robots")
+    check_map(grid, starts)
+    n, t, k = rules.n_robots, rules.t_max + 1, len(offsets(rules.sensor_range))
+    if len(rules.pairs) > 32:
+        raise ValueError("pair bitmasks are 32 bits: at most 8 robots")
+    expected = {
+        "act_fail": (t, n), "act_choice": (t, n), "scan_fail": (t, n, k),
+        "comm_fail": (t, len(rules.pairs)),
+    }  # fmt: skip
+    for name, shape in expected.items():
+        got = getattr(schedule, name).shape
+        if len(got) != len(shape) or got[0] < t or got[1:] != shape[1:]:
+            raise ValueError(f"schedule.{name} has shape {got}, these rules need {shape}")
+
+
 class World:
     """One episode's world, from placement (step 0) to coverage 1 or ``rules.t_max``."""
 
@@ -40,32 +60,31 @@ class World:
     ) -> None:
         """``sight`` may pass a precomputed :func:`sight_table` of ``grid`` (it is per map);
         ``record_known`` keeps the team's known cells after every step, for replays."""
-        if len(starts) != rules.n_robots:
-            raise ValueError(f"{len(starts)} start cells for {rules.n_robots} robots")
-        check_map(grid, starts)
-        n, t, k = rules.n_robots, rules.t_max + 1, len(offsets(rules.sensor_range))
-        if len(rules.pairs) > 32:
-            raise ValueError("pair bitmasks are 32 bits: at most 8 robots")
-        expected = {
-            "act_fail": (t, n), "act_choice": (t, n), "scan_fail": (t, n, k),
-            "comm_fail": (t, len(rules.pairs)),
-        }  # fmt: skip
-        for name, shape in expected.items():
-            got = getattr(schedule, name).shape
-            if len(got) != len(shape) or got[0] < t or got[1:] != shape[1:]:
-                raise ValueError(f"schedule.{name} has shape {got}, these rules need {shape}")
+        _check_inputs(grid, starts, rules, schedule)
         self.rules = rules
         self.shape: tuple[int, int] = (int(grid.shape[0]), int(grid.shape[1]))
-        h, w = self.shape
+        self._set_map(grid, sight)
+        self._schedule = schedule
+        self._pairs = np.array(rules.pairs, dtype=np.int64).reshape(-1, 2)
+        self._set_robots(starts)
+        self._set_records(record_known)
+        self.n_explorable = int(self._explorable.sum())
+        self.step = 0
+        self._sense_and_talk([None] * rules.n_robots)
+
+    def _set_map(self, grid: np.ndarray, sight: np.ndarray | None) -> None:
+        """The ground truth and the per-map tables the kernels read."""
         self._truth = np.ascontiguousarray(grid, dtype=np.int8).ravel()
-        self._sight = sight_table(grid, rules.sensor_range) if sight is None else sight
-        offs = offsets(rules.sensor_range)
+        self._sight = sight_table(grid, self.rules.sensor_range) if sight is None else sight
+        offs = offsets(self.rules.sensor_range)
         self._off_r = np.ascontiguousarray(offs[:, 0])
         self._off_c = np.ascontiguousarray(offs[:, 1])
         self._explorable = explorable_mask(grid).ravel()
-        self._schedule = schedule
-        self._pairs = np.array(rules.pairs, dtype=np.int64).reshape(-1, 2)
 
+    def _set_robots(self, starts: Sequence[Cell]) -> None:
+        """Every robot's state at placement: position, own map, radio, what it knows of others."""
+        n = self.rules.n_robots
+        h, w = self.shape
         self._pos = np.array(starts, dtype=np.int64)
         self._maps = np.full((n, h * w), UNKNOWN, dtype=np.int8)
         self._team_known = np.zeros(h * w, dtype=np.bool_)
@@ -80,6 +99,10 @@ class World:
         self._mates_at: list[tuple[int, ...]] = [(-1,) * n] * n
         self._known = 0
 
+    def _set_records(self, record_known: bool) -> None:
+        """The per-step records of the trajectory, one row for each step 0 .. ``t_max``."""
+        n, t = self.rules.n_robots, self.rules.t_max + 1
+        h, w = self.shape
         self._rec_pos = np.zeros((t, n, 2), dtype=np.int16)
         self._rec_known = np.zeros(t, dtype=np.int32)
         self._rec_in_range = np.zeros(t, dtype=np.uint32)
@@ -90,10 +113,6 @@ class World:
         self._rec_unreachable = np.zeros((t, n), dtype=np.bool_)
         self._rec_messages = np.zeros(t, dtype=np.int32)
         self._rec_team_known = np.zeros((t, h * w), dtype=np.bool_) if record_known else None
-
-        self.n_explorable = int(self._explorable.sum())
-        self.step = 0
-        self._sense_and_talk([None] * n)
 
     # -------------------------------------------------------------------------------- queries
 

@@ -1,0 +1,84 @@
+"""Playing one episode into its sealed record line: :class:`EpisodePlayer`, which every executor
+(in process, worker pool, Ray) and the verifier use."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+from benchmark.dataset import Dataset, load_dataset
+from benchmark.harness.records import CompactTrajectory, EpisodeLine, RunOptions
+from benchmark.harness.run_plan import line_key
+from benchmark.harness.submission import load_factory
+from benchmark.sim.episode import EpisodeResult, EpisodeSpec, run_episode
+from benchmark.sim.metrics import episode_metrics
+from benchmark.sim.schedule import EpisodeKey
+from benchmark.sim.watchdog import DecisionTimer
+
+
+def record_episode(ds: Dataset, key: EpisodeKey, result: EpisodeResult) -> EpisodeLine:
+    split, map_index, condition, start, replicate = line_key(ds, key)
+    traj = result.trajectory
+    # Built from values this code made itself, so pydantic's validation is skipped here; every
+    # reader validates the line in full (records.parse_line).
+    return EpisodeLine.model_construct(
+        split=split,
+        map=map_index,
+        condition=condition,
+        start=start,
+        replicate=replicate,
+        error=result.error,
+        metrics=episode_metrics(traj, ds.rules),
+        trajectory=CompactTrajectory.model_construct(None, **traj.to_compact()),
+        trajectory_sha256=traj.digest(),
+        checksum="",
+    )
+
+
+Played = tuple[str, float, bool]
+"""An episode's record line, wall seconds, and whether it failed."""
+
+
+class EpisodePlayer:
+    """Plays episodes of one submission on one dataset, as the options say (in-process or
+    isolated); one per worker process, reused for every episode it is given."""
+
+    def __init__(
+        self, folder: Path, entry_point: str, dataset: str | Dataset, options: RunOptions
+    ) -> None:
+        self.ds = dataset if isinstance(dataset, Dataset) else load_dataset(dataset)
+        self.options = options
+        self.folder, self.entry_point = folder, entry_point
+        self._isolated: Any = None
+        self._factory: Any = None
+        self._timer: DecisionTimer | None = None
+
+    def play(self, key: EpisodeKey) -> Played:
+        """The sealed record line of one episode, its wall time, and whether it failed."""
+        spec = self.ds.episode(key)
+        began = time.perf_counter()
+        result = self._run(spec)
+        wall = time.perf_counter() - began
+        return record_episode(self.ds, key, result).to_line(), wall, result.error is not None
+
+    def _run(self, spec: EpisodeSpec) -> EpisodeResult:
+        if self.options.isolated:
+            if self._isolated is None:
+                from benchmark.harness.isolation import IsolatedRunner
+
+                memory = None if self.options.memory_mb is None else self.options.memory_mb << 20
+                self._isolated = IsolatedRunner(
+                    self.folder, self.entry_point, self.options.decision_timeout, memory
+                )
+            return self._isolated.run(spec)
+        if self._factory is None:
+            self._factory = load_factory(self.folder, self.entry_point)
+            self._timer = DecisionTimer(self.options.decision_timeout).__enter__()
+        return run_episode(self._factory, spec, timer=self._timer)
+
+    def close(self) -> None:
+        if self._isolated is not None:
+            self._isolated.close()
+        if self._timer is not None:
+            self._timer.__exit__(None, None, None)
