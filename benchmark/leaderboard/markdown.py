@@ -102,82 +102,104 @@ def render(source: str, shift: int = 0, drop_title: bool = False) -> Document:
     out: list[str] = []
     headings: list[Heading] = []
     used: set[str] = set()
-    title = ""
-    i = 0
-    if drop_title:
-        while i < len(lines) and not lines[i].strip():
-            i += 1
-        first = _HEADING.match(lines[i]) if i < len(lines) else None
-        if first and len(first.group(1)) == 1:
-            title = first.group(2)
-            i += 1
+    title, i = _title(lines) if drop_title else ("", 0)
     while i < len(lines):
         line = lines[i]
         if not line.strip():
             i += 1
             continue
-        if line.startswith("```"):
-            body = []
-            i += 1
-            while i < len(lines) and not lines[i].startswith("```"):
-                body.append(lines[i])
-                i += 1
-            i += 1
-            out.append(f"<pre><code>{escape(chr(10).join(body))}</code></pre>")
-            continue
         m = _HEADING.match(line)
-        if m:
-            level = min(len(m.group(1)) + shift, 6)
-            text = m.group(2)
-            base = anchor(text)
-            ident, k = base, 2
-            while ident in used:
-                ident, k = f"{base}-{k}", k + 1
-            used.add(ident)
-            html = inline(text)
-            headings.append(Heading(level, text, ident, html))
-            out.append(f'<h{level} id="{ident}">{html}</h{level}>')
-            i += 1
-            continue
-        if line.lstrip().startswith("|") and i + 1 < len(lines) and _RULE.match(lines[i + 1]):
-            head = _cells(line)
-            i += 2
-            rows = []
-            while i < len(lines) and lines[i].lstrip().startswith("|"):
-                rows.append(_cells(lines[i]))
-                i += 1
-            table = ["<table>", "<thead><tr>"]
-            table += [f"<th>{inline(c)}</th>" for c in head]
-            table.append("</tr></thead><tbody>")
-            for row in rows:
-                table.append("<tr>" + "".join(f"<td>{inline(c)}</td>" for c in row) + "</tr>")
-            table.append("</tbody></table>")
-            out.append("\n".join(table))
-            continue
-        if _ITEM.match(line):
-            items: list[list[str]] = []
-            while i < len(lines):
-                current = lines[i]
-                item = _ITEM.match(current)
-                if item:
-                    items.append([item.group(1)])
-                elif current.startswith("  ") and current.strip() and items:
-                    items[-1].append(current.strip())
-                else:
-                    break
-                i += 1
-            out.append(
-                "<ul>\n" + "\n".join(f"<li>{inline(' '.join(it))}</li>" for it in items) + "\n</ul>"
-            )
-            continue
-        para: list[str] = []
-        while i < len(lines) and lines[i].strip():
-            starts_block = (
-                _HEADING.match(lines[i]) or _ITEM.match(lines[i]) or lines[i].startswith("```")
-            )
-            if para and (starts_block or lines[i].lstrip().startswith("|")):
-                break
-            para.append(lines[i].strip())
-            i += 1
-        out.append(f"<p>{inline(' '.join(para))}</p>")
+        if line.startswith("```"):
+            html, i = _fence(lines, i)
+        elif m:
+            h = _heading(m, shift, used)
+            headings.append(h)
+            html, i = f'<h{h.level} id="{h.anchor}">{h.html}</h{h.level}>', i + 1
+        elif line.lstrip().startswith("|") and i + 1 < len(lines) and _RULE.match(lines[i + 1]):
+            html, i = _table(lines, i)
+        elif _ITEM.match(line):
+            html, i = _list(lines, i)
+        else:
+            html, i = _paragraph(lines, i)
+        out.append(html)
     return Document(Markup("\n".join(out)), headings, title)
+
+
+# Each block below reads its lines from ``lines[i]`` on: returns its HTML and the next line's i.
+
+
+def _title(lines: list[str]) -> tuple[str, int]:
+    """The text of a first level-1 heading ("" if there is none), and the line after it."""
+    i = 0
+    while i < len(lines) and not lines[i].strip():
+        i += 1
+    first = _HEADING.match(lines[i]) if i < len(lines) else None
+    if first and len(first.group(1)) == 1:
+        return first.group(2), i + 1
+    return "", i
+
+
+def _fence(lines: list[str], i: int) -> tuple[str, int]:
+    body = []
+    i += 1
+    while i < len(lines) and not lines[i].startswith("```"):
+        body.append(lines[i])
+        i += 1
+    return f"<pre><code>{escape(chr(10).join(body))}</code></pre>", i + 1
+
+
+def _heading(m: re.Match[str], shift: int, used: set[str]) -> Heading:
+    """The heading ``m`` matched, with an id none of ``used`` has (added to it)."""
+    level = min(len(m.group(1)) + shift, 6)
+    text = m.group(2)
+    base = anchor(text)
+    ident, k = base, 2
+    while ident in used:
+        ident, k = f"{base}-{k}", k + 1
+    used.add(ident)
+    return Heading(level, text, ident, inline(text))
+
+
+def _table(lines: list[str], i: int) -> tuple[str, int]:
+    head = _cells(lines[i])
+    i += 2
+    rows = []
+    while i < len(lines) and lines[i].lstrip().startswith("|"):
+        rows.append(_cells(lines[i]))
+        i += 1
+    table = ["<table>", "<thead><tr>"]
+    table += [f"<th>{inline(c)}</th>" for c in head]
+    table.append("</tr></thead><tbody>")
+    for row in rows:
+        table.append("<tr>" + "".join(f"<td>{inline(c)}</td>" for c in row) + "</tr>")
+    table.append("</tbody></table>")
+    return "\n".join(table), i
+
+
+def _list(lines: list[str], i: int) -> tuple[str, int]:
+    items: list[list[str]] = []
+    while i < len(lines):
+        current = lines[i]
+        item = _ITEM.match(current)
+        if item:
+            items.append([item.group(1)])
+        elif current.startswith("  ") and current.strip() and items:
+            items[-1].append(current.strip())
+        else:
+            break
+        i += 1
+    html = "<ul>\n" + "\n".join(f"<li>{inline(' '.join(it))}</li>" for it in items) + "\n</ul>"
+    return html, i
+
+
+def _paragraph(lines: list[str], i: int) -> tuple[str, int]:
+    para: list[str] = []
+    while i < len(lines) and lines[i].strip():
+        starts_block = (
+            _HEADING.match(lines[i]) or _ITEM.match(lines[i]) or lines[i].startswith("```")
+        )
+        if para and (starts_block or lines[i].lstrip().startswith("|")):
+            break
+        para.append(lines[i].strip())
+        i += 1
+    return f"<p>{inline(' '.join(para))}</p>", i

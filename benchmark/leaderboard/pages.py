@@ -1,0 +1,191 @@
+"""The pages: what the index shows per dataset and a method's page per condition, and every page
+and asset written from its template."""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from jinja2 import Environment, FileSystemLoader, StrictUndefined
+
+from benchmark import PACKAGE_ROOT
+from benchmark.leaderboard import markdown
+from benchmark.leaderboard.figures import FigureView
+from benchmark.leaderboard.plot_style import MethodStyle
+from benchmark.leaderboard.replays import ReplayView
+from benchmark.leaderboard.tables import COLUMNS, Table
+from benchmark.leaderboard.text import (
+    PROTOCOL_PAGE,
+    interval_text,
+    method_page,
+    number,
+    percent,
+    slug,
+    sorted_page,
+    web_link,
+)
+from benchmark.scoring.scores import COVERAGE_POINTS, RANK_METRIC, ConditionScores, Entry, Scores
+from benchmark.scoring.stats import N_BOOTSTRAP
+
+HERE = Path(__file__).resolve().parent
+TEMPLATES = HERE / "templates"
+STATIC = HERE / "static"
+PROTOCOL_DOC = PACKAGE_ROOT / "docs" / "protocol.md"
+
+
+@dataclass
+class DatasetView:
+    id: str
+    anchor: str
+    tables: list[Table]
+    figures: list[FigureView]
+    entries: list[Entry]
+
+
+@dataclass
+class MetricCell:
+    estimate: tuple[str, str]
+    difference: tuple[str, str] | None
+    relative: str
+    won: str
+    tied: str
+    distinguishable: bool
+
+
+@dataclass
+class MetricRow:
+    name: str
+    meaning: str
+    cells: list[MetricCell | None]
+    """One per condition of the entry, in its order (None where the metric is missing)."""
+
+
+@dataclass
+class ConditionView:
+    condition: str
+    p_comm: float
+    episodes: int
+    failed: int
+
+
+@dataclass
+class EntryView:
+    entry: Entry
+    anchor: str
+    paper: dict[str, str] | None
+    code: dict[str, str] | None
+    conditions: list[ConditionView]
+    metrics: list[MetricRow]
+    paired: bool
+    """Whether any metric has a paired difference to the reference (not the reference itself)."""
+    per_map: list[tuple[int, list[str]]]
+    figures: list[FigureView]
+    replays: list[ReplayView] = field(default_factory=list)
+    replay_note: str = ""
+
+
+def _metric_cell(cond: ConditionScores, metric: str) -> MetricCell | None:
+    score = cond.metrics.get(metric)
+    if score is None:
+        return None
+    vs = score.vs_reference
+    if vs is None:
+        return MetricCell(interval_text(score.estimate, metric), None, "", "", "", False)
+    relative = f"{100 * vs.relative:+.1f} %" if np.isfinite(vs.relative) else "–"
+    return MetricCell(
+        interval_text(score.estimate, metric), interval_text(vs.difference, metric, True),
+        relative, percent(vs.won), percent(vs.tied), vs.distinguishable,
+    )  # fmt: skip
+
+
+def entry_view(entry: Entry, scores: Scores) -> EntryView:
+    """What a method's page shows of one entry, its figures and replays still to be added."""
+    conditions = [ConditionView(c.condition, c.p_comm, c.episodes, c.failed)
+                  for c in entry.conditions]  # fmt: skip
+    names = list(dict.fromkeys(m for c in entry.conditions for m in c.metrics))
+    metrics = [
+        MetricRow(name, scores.metrics.get(name, ""),
+                  [_metric_cell(c, name) for c in entry.conditions])
+        for name in names
+    ]  # fmt: skip
+    n_maps = max((len(c.metrics[RANK_METRIC].per_map) for c in entry.conditions
+                  if RANK_METRIC in c.metrics), default=0)  # fmt: skip
+    per_map = []
+    for i in range(n_maps):
+        values = []
+        for cond in entry.conditions:
+            pm = cond.metrics[RANK_METRIC].per_map if RANK_METRIC in cond.metrics else []
+            values.append(number(pm[i], RANK_METRIC) if i < len(pm) else "–")
+        per_map.append((i, values))
+    return EntryView(
+        entry=entry, anchor=f"{slug(entry.dataset)}--{slug(entry.split)}",
+        paper=web_link(entry.paper), code=web_link(entry.code), conditions=conditions,
+        metrics=metrics, paired=any(c and c.difference for m in metrics for c in m.cells),
+        per_map=per_map, figures=[],
+    )  # fmt: skip
+
+
+def _environment() -> Environment:
+    env = Environment(
+        loader=FileSystemLoader(TEMPLATES),
+        autoescape=True,  # every template, whatever its name
+        undefined=StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        keep_trailing_newline=True,
+    )
+    env.globals.update(COLUMNS=COLUMNS, sorted_page=sorted_page, method_page=method_page, slug=slug)
+    return env
+
+
+def write_pages(
+    work: Path, scores: Scores, datasets: list[DatasetView], methods: dict[str, list[EntryView]],
+    swatches: dict[str, str],
+) -> None:  # fmt: skip
+    """Every page into ``work``: the index once per sort column, each method's, the protocol."""
+    env = _environment()
+    common = {
+        "scores": scores,
+        "methods": sorted(methods),
+        "swatches": swatches,
+        "n_bootstrap": N_BOOTSTRAP,
+        "rank_metric": RANK_METRIC,
+    }
+
+    def write(page: str, template: str, **context: Any) -> None:
+        html = env.get_template(template).render(**common, page=page, **context)
+        (work / page).write_text(html, encoding="utf-8")
+
+    for column in COLUMNS:
+        page = sorted_page(column.key)
+        copies = [
+            dataclasses.replace(v, tables=[t.sorted_by(column.key) for t in v.tables])
+            for v in datasets
+        ]
+        write(page, "index.html.j2", datasets=copies, sort_column=column)
+    for name, views in methods.items():
+        write(method_page(name), "method.html.j2", name=name, views=views,
+              swatch=swatches.get(name, ""), reference=scores.reference)  # fmt: skip
+    doc = None
+    if PROTOCOL_DOC.is_file():
+        doc = markdown.render(PROTOCOL_DOC.read_text(encoding="utf-8"), shift=1, drop_title=True)
+    write(PROTOCOL_PAGE, "protocol.html.j2", doc=doc, coverage_points=COVERAGE_POINTS)
+
+
+def _colours_css(styles: dict[str, MethodStyle], swatches: dict[str, str]) -> str:
+    lines = ["/* Generated by mre-bench leaderboard build: one swatch colour per method. */"]
+    for name, cls in swatches.items():
+        lines.append(f".{cls} {{ background: {styles[name].colour}; }}")
+    return "\n".join(lines) + "\n"
+
+
+def write_static(work: Path, styles: dict[str, MethodStyle], swatches: dict[str, str]) -> None:
+    """The pages' style sheets and scripts into ``work/static``, with each method's colour."""
+    for path in sorted(STATIC.iterdir()):
+        if path.is_file():
+            shutil.copyfile(path, work / "static" / path.name)
+    (work / "static" / "colours.css").write_text(_colours_css(styles, swatches), encoding="utf-8")

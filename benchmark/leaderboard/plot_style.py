@@ -1,0 +1,191 @@
+"""How every figure looks: each method's colour, marker, hatch and line style, its name as
+figure text, and the matplotlib setup that draws the same SVG every time.
+
+Every figure is drawn on a :class:`matplotlib.figure.Figure` with the Agg canvas attached directly
+(no pyplot state, no interactive backend) and saved as SVG with its text as paths, no date and a
+fixed id salt, so the same scores always give byte-identical files. A method keeps one colour
+(and marker) in every figure: :func:`method_styles`. The colours are Okabe-Ito's, which stay
+distinguishable under the common forms of colour blindness; yellow is left out (too pale on
+white), and past seven methods the colours repeat with another marker, hatch and line style.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, cast
+
+import matplotlib
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+
+from benchmark.scoring.scores import Entry
+
+METHOD_COLOURS: tuple[str, ...] = (
+    "#0072B2",  # blue
+    "#D55E00",  # vermillion
+    "#009E73",  # bluish green
+    "#CC79A7",  # reddish purple
+    "#E69F00",  # orange
+    "#56B4E9",  # sky blue
+    "#000000",  # black
+)
+"""Okabe-Ito colours without yellow, in the order methods receive them."""
+
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X")
+_HATCHES = ("", "///", "\\\\\\", "xxx", "...", "+++", "ooo")
+_LINESTYLES: tuple[Any, ...] = ("-", (0, (5, 2)), (0, (1, 1.5)), (0, (5, 2, 1, 2)))
+_CONDITION_LINESTYLES: tuple[Any, ...] = ("-", (0, (5, 2)), (0, (5, 2, 1, 2)), (0, (1, 1.2)))
+"""Line styles of the conditions on a method's own figure, in the dataset's order."""
+
+WIDTH_IN = 7.2
+"""Width of a full-width figure, inches (a two-column paper's text width)."""
+
+_STYLE: dict[str, Any] = {
+    "font.family": "DejaVu Sans",
+    "font.size": 9,
+    "axes.titlesize": 9.5,
+    "axes.labelsize": 9,
+    "xtick.labelsize": 8,
+    "ytick.labelsize": 8,
+    "legend.fontsize": 8,
+    "legend.frameon": False,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "axes.grid": True,
+    "axes.grid.axis": "y",
+    "grid.color": "#E3E3E3",
+    "grid.linewidth": 0.6,
+    "axes.axisbelow": True,
+    "figure.facecolor": "white",
+    "savefig.facecolor": "white",
+    "svg.fonttype": "path",
+    "svg.hashsalt": "mre-bench-leaderboard",
+}
+
+METRIC_LABELS: dict[str, str] = {
+    "steps": "steps to full coverage",
+    "distance": "team distance",
+    "local_interactions": "local interactions",
+    "contact_steps": "pair-steps in range",
+    "objective": "objective (eq. 4)",
+    "completion": "completion (%)",
+    "time_to_50": "steps to 50 % coverage",
+    "time_to_90": "steps to 90 % coverage",
+    "time_to_100": "steps to 100 % coverage",
+}
+"""Axis labels of the metrics of :data:`benchmark.scoring.scores.METRICS`."""
+
+
+@dataclass(frozen=True, slots=True)
+class MethodStyle:
+    colour: str
+    marker: str
+    hatch: str
+    linestyle: Any
+
+
+def method_styles(names: Sequence[str], reference: str | None = None) -> dict[str, MethodStyle]:
+    """One style per method: the reference first, then the others in sorted order."""
+    ordered = sorted(set(names), key=lambda n: (n != reference, n))
+    styles = {}
+    for i, name in enumerate(ordered):
+        cycle = i // len(METHOD_COLOURS)
+        styles[name] = MethodStyle(
+            colour=METHOD_COLOURS[i % len(METHOD_COLOURS)],
+            marker=_MARKERS[cycle % len(_MARKERS)],
+            hatch=_HATCHES[cycle % len(_HATCHES)],
+            linestyle=_LINESTYLES[cycle % len(_LINESTYLES)],
+        )
+    return styles
+
+
+LABEL_WIDTH = 28
+"""Characters per line of a method's name in a legend; longer names wrap."""
+
+
+def _wrap(name: str, width: int = LABEL_WIDTH) -> list[str]:
+    """``name`` in lines of at most ``width`` characters, broken after ``_``, ``-`` or a space
+    where it can be, anywhere where it cannot."""
+    lines: list[str] = []
+    current = ""
+    for piece in re.findall(r"[^_\- ]*[_\- ]|[^_\- ]+", name):
+        while len(piece) > width:
+            if current:
+                lines.append(current)
+                current = ""
+            lines.append(piece[:width])
+            piece = piece[width:]
+        if len(current) + len(piece) > width:
+            lines.append(current)
+            current = ""
+        current += piece
+    if current or not lines:
+        lines.append(current)
+    return [line.rstrip() or line for line in lines]
+
+
+def label(name: str) -> str:
+    """A method's name as matplotlib text: no mathtext, never hidden from a legend (a leading
+    ``_`` would hide it), wrapped past :data:`LABEL_WIDTH` characters."""
+    text = "\n".join(_wrap(name)).replace("$", r"\$")
+    return "\u200b" + text if text.startswith("_") else text
+
+
+# ------------------------------------------------------------------------------------ helpers
+
+
+@contextmanager
+def _style() -> Iterator[None]:
+    with matplotlib.rc_context(cast(Any, _STYLE)):
+        yield
+
+
+def _figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: Path) -> tuple[float, float]:
+    """Write ``fig`` as SVG; returns its size in inches."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, format="svg", metadata={"Date": None})
+    w, h = fig.get_size_inches()
+    return float(w), float(h)
+
+
+def _method_handles(entries: Sequence[Entry], styles: dict[str, MethodStyle]) -> list[Any]:
+    return [
+        Patch(
+            facecolor=styles[e.name].colour,
+            hatch=styles[e.name].hatch,
+            edgecolor="white" if styles[e.name].hatch else styles[e.name].colour,
+            label=label(e.name),
+        )
+        for e in entries
+    ]
+
+
+def _line_handles(
+    entries: Sequence[Entry], styles: dict[str, MethodStyle], markers: bool = True
+) -> list[Any]:
+    return [
+        Line2D(
+            [], [], color=styles[e.name].colour,
+            marker=styles[e.name].marker if markers else "none", markersize=4,
+            linestyle=styles[e.name].linestyle, linewidth=1.4, label=label(e.name),
+        )
+        for e in entries
+    ]  # fmt: skip
+
+
+def _legend_columns(entries: Sequence[Entry]) -> int:
+    """As many columns as fit under a full-width figure: four names of up to 18 characters."""
+    longest = max((max(map(len, _wrap(e.name))) for e in entries), default=1)
+    return max(1, min(len(entries), 4, 96 // (longest + 6)))
