@@ -8,6 +8,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import json
+import os
 import re
 import sys
 import tomllib
@@ -132,19 +133,58 @@ def check_files(folder: Path, manifest: SubmissionManifest) -> None:
             )
 
 
-def code_digest(folder: Path, exclude: tuple[str, ...] = ("runs",)) -> str:
-    """sha256 over every file of a submission folder (path and bytes), in sorted order.
+RECORDS_FOLDER = "runs"
+"""A submission's run records, under its folder: outputs, never code."""
+DOCUMENTATION_FOLDER = "training"
+"""Any folder of this name holds training logs and curves: documentation, not behaviour."""
 
-    Run records under ``runs/`` and Python caches are left out: they are outputs, not code.
+
+def _documentation_or_output(rel: Path) -> bool:
+    """Files that cannot change what the code does: run records, Python caches, Markdown
+    anywhere, and everything inside a ``training/`` folder (logs and curves)."""
+    return (
+        rel.parts[0] == RECORDS_FOLDER
+        or "__pycache__" in rel.parts
+        or rel.suffix in (".pyc", ".pyo")
+        or rel.suffix.lower() == ".md"
+        or DOCUMENTATION_FOLDER in rel.parts[:-1]
+    )
+
+
+def digest_files(folder: Path) -> list[Path]:
+    """The files of a submission folder that :func:`code_digest` covers (code, weights, data),
+    relative to it, sorted: also exactly what the sandbox mounts of the folder.
+
+    A symlink anywhere in the folder is refused rather than followed: its target could lie
+    outside the folder, or change without the folder changing.
+    """
+    root = Path(folder).resolve()
+    if not root.is_dir():
+        raise SubmissionError(f"{folder}: not a folder")
+    covered = []
+    for where, dirs, files in os.walk(root, followlinks=False):
+        for name in sorted(dirs + files):
+            path = Path(where, name)
+            if path.is_symlink():
+                raise SubmissionError(
+                    f"{path}: a symlink; a submission folder holds plain files only"
+                )
+        rel_dir = Path(where).relative_to(root)
+        covered += [rel for f in files if not _documentation_or_output(rel := rel_dir / f)]
+    return sorted(covered, key=lambda rel: rel.as_posix())
+
+
+def code_digest(folder: Path) -> str:
+    """sha256 over every file :func:`digest_files` lists (relative path and bytes), in order.
+
+    Documentation (``*.md``, ``training/`` logs and curves), run records and caches are left
+    out, so documenting a result never invalidates its record.
     """
     h = hashlib.sha256()
-    root = folder.resolve()
-    for path in sorted(p for p in root.rglob("*") if p.is_file()):
-        rel = path.relative_to(root)
-        if rel.parts[0] in exclude or "__pycache__" in rel.parts or path.suffix == ".pyc":
-            continue
+    root = Path(folder).resolve()
+    for rel in digest_files(root):
         h.update(json.dumps(rel.as_posix()).encode())
-        h.update(hashlib.sha256(path.read_bytes()).digest())
+        h.update(hashlib.sha256((root / rel).read_bytes()).digest())
     return h.hexdigest()
 
 

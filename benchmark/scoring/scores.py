@@ -1,7 +1,8 @@
 """``mre-bench score``: run records in, a versioned scores file out.
 
-Only complete records of the full protocol of a frozen dataset are scored; anything else is
-refused with every reason listed. Scores are per submission, dataset and condition: the mean of
+Only complete records of the full protocol of a frozen dataset, that pass every check of
+``trust`` (code digest, names, metrics recomputed from trajectories), are scored; anything else
+is refused with every reason listed. Scores are per submission, dataset and condition: the mean of
 each metric with its stratified bootstrap interval (seeded per submission, condition and
 metric, so the same records always give the same numbers), and the paired difference to the
 reference method (Nearest Frontier) over identical episodes.
@@ -18,10 +19,11 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from benchmark.dataset import DatasetError
-from benchmark.harness.records import EpisodeLine, RecordError
+from benchmark.harness.records import EPISODES_FILE, PROVENANCE_FILE, EpisodeLine, RecordError
 from benchmark.harness.runner import default_options
 from benchmark.harness.verify import RecordCheck, inspect_record
 from benchmark.scoring.stats import Estimate, mean_ci, paired, rank_groups
+from benchmark.scoring.trust import Digests, missing_provenance, record_problems
 from benchmark.sim.metrics import EpisodeMetrics, step_distances
 from benchmark.sim.trajectory import Trajectory
 from benchmark.validation import format_errors
@@ -33,6 +35,7 @@ RANK_METRIC = "steps"
 SEED = 20261214
 COVERAGE_POINTS = 41
 """Team-distance grid of the coverage-against-distance curves (the thesis' figure 23)."""
+_RECORD_FILES = (PROVENANCE_FILE, EPISODES_FILE)
 
 
 def _time_to(level: float) -> Callable[[EpisodeMetrics, int], float]:
@@ -175,10 +178,11 @@ class Scores(_Strict):
 
 
 def find_records(root: Path) -> list[Path]:
-    """Every run folder under ``root`` (``*/runs/*/provenance.json``), or ``root`` itself."""
-    if (root / "provenance.json").is_file():
+    """Every run folder under ``root`` (``*/runs/*`` holding a provenance or an episodes file),
+    or ``root`` itself; one without its provenance is found too, to be refused, not skipped."""
+    if any((root / name).is_file() for name in _RECORD_FILES):
         return [root]
-    return sorted(p.parent for p in root.glob("*/runs/*/provenance.json"))
+    return sorted({p.parent for name in _RECORD_FILES for p in root.glob(f"*/runs/*/{name}")})
 
 
 def _rng(*parts: str | int) -> np.random.Generator:
@@ -253,17 +257,21 @@ def score(root: Path, progress: Callable[[str], None] | None = None) -> Scores:
     checks: list[RecordCheck] = []
     refused: list[Refusal] = []
     seen: dict[tuple[str, str, str], str] = {}
+    digests = Digests()
     for folder in find_records(root):
         rel = _relative(folder, root)
         if progress is not None:
             progress(rel)
+        if missing := missing_provenance(folder):
+            refused.append(Refusal(record=rel, reasons=[missing]))
+            continue
         try:
             check = inspect_record(folder)
         except (RecordError, DatasetError, ValidationError, OSError) as exc:
             text = format_errors(folder, exc) if isinstance(exc, ValidationError) else str(exc)
             refused.append(Refusal(record=rel, reasons=[text]))
             continue
-        reasons = _refusals(check)
+        reasons = _refusals(check) + record_problems(check, digests)
         p = check.provenance
         ident = (p.submission.name, p.options.dataset, p.options.split)
         if ident in seen:
