@@ -36,8 +36,9 @@ def record_episode(ds: Dataset, key: EpisodeKey, result: EpisodeResult) -> Episo
     )
 
 
-Played = tuple[str, float, bool]
-"""An episode's record line, wall seconds, and whether it failed."""
+Played = tuple[str, float, bool, str]
+"""An episode's record line, wall seconds, whether it failed, and what its policies printed
+(isolated runs; empty in process, where output goes where the policy sends it)."""
 
 
 class EpisodePlayer:
@@ -55,12 +56,24 @@ class EpisodePlayer:
         self._timer: DecisionTimer | None = None
 
     def play(self, key: EpisodeKey) -> Played:
-        """The sealed record line of one episode, its wall time, and whether it failed."""
+        """The sealed record line of one episode, its wall time, whether it failed, and what
+        its policies printed."""
         spec = self.ds.episode(key)
         began = time.perf_counter()
         result = self._run(spec)
         wall = time.perf_counter() - began
-        return record_episode(self.ds, key, result).to_line(), wall, result.error is not None
+        line = record_episode(self.ds, key, result).to_line()
+        return line, wall, result.error is not None, self._printed(key)
+
+    def _printed(self, key: EpisodeKey) -> str:
+        if self._isolated is None:
+            return ""
+        where = "/".join(map(str, line_key(self.ds, key)))
+        return "".join(
+            f"=== {where}, robot {robot} ===\n{text.rstrip(chr(10))}\n"
+            for robot, text in sorted(self._isolated.outputs.items())
+            if text
+        )
 
     def _run(self, spec: EpisodeSpec) -> EpisodeResult:
         if self.options.isolated:
@@ -69,7 +82,11 @@ class EpisodePlayer:
 
                 memory = None if self.options.memory_mb is None else self.options.memory_mb << 20
                 self._isolated = IsolatedRunner(
-                    self.folder, self.entry_point, self.options.decision_timeout, memory
+                    self.folder,
+                    self.entry_point,
+                    self.options.decision_timeout,
+                    memory,
+                    setup_timeout=self.options.setup_timeout,
                 )
             return self._isolated.run(spec)
         if self._factory is None:

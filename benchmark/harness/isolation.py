@@ -90,31 +90,31 @@ class _Sandbox:
         assert self.proc.stdout is not None
         self.output = OutputCapture(self.proc.stdout, runner.output_bytes)
         self.in_episode = False
-        self.receive(runner.setup_timeout, -1, 0, "starting the sandbox")
+        self.receive(runner.setup_timeout, -1, 0, " starting the sandbox")
 
-    def receive(self, timeout: float, robot: int, step: int, doing: str) -> dict[str, Any]:
+    def receive(self, timeout: float, robot: int, step: int, doing: str = "") -> dict[str, Any]:
         if not self.conn.poll(timeout):
             self.kill()
-            raise PolicyError(robot, step, f"no answer within {timeout:g} s {doing} (stopped)")
+            raise PolicyError(robot, step, f"no answer within {timeout:g} s{doing} (stopped)")
         try:
             reply = json.loads(self.conn.recv_bytes(1 << 20))
         except (EOFError, OSError, ValueError):
             self.kill()
             raise PolicyError(
-                robot, step, f"policy sandbox died {doing} (exit code {self.proc.poll()})"
+                robot, step, f"policy sandbox died{doing} (exit code {self.proc.poll()})"
             ) from None
         if not isinstance(reply, dict):
             self.kill()
-            raise PolicyError(robot, step, f"policy sandbox answered {reply!r} {doing}")
+            raise PolicyError(robot, step, f"policy sandbox answered {reply!r}{doing}")
         return reply
 
     def ask(self, request: tuple, timeout: float, robot: int, step: int) -> dict[str, Any]:
         self.conn.send(request)
-        reply = self.receive(timeout, robot, step, "to a decision" if step else "building it")
+        reply = self.receive(timeout, robot, step, "" if step else " building the policy")
         if reply.get("ended"):
             # The episode's process is gone (it exited, or broke a limit); the host is ready again.
             self.in_episode = False
-            why = reply.get("reason") or "the policy process exited"
+            why = reply.get("reason") or f"policy process died (exit code {reply.get('exit_code')})"
             raise PolicyError(robot, step, str(why))
         if "error" in reply:
             raise PolicyError(robot, step, str(reply["error"]))
@@ -127,7 +127,7 @@ class _Sandbox:
         self.in_episode = False
         try:
             self.conn.send(("end",))
-            while not self.receive(timeout, -1, 0, "ending the episode").get("ended"):
+            while not self.receive(timeout, -1, 0, " ending the episode").get("ended"):
                 pass
         except (PolicyError, OSError):
             self.kill()

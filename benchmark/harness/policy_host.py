@@ -123,9 +123,10 @@ def _kill_leftovers() -> None:
             pass
 
 
-def _watch(pid: int, processes: int) -> str | None:
-    """Wait for the episode's process to end; stop the episode if the sandbox ever holds more
-    than ``processes`` processes. RLIMIT_NPROC does that for users other than root, whom the
+def _watch(pid: int, processes: int) -> tuple[int, str | None]:
+    """Wait for the episode's process to end: its exit code (minus the signal that killed it)
+    and why it was stopped, if it was. Stops the episode if the sandbox ever holds more than
+    ``processes`` processes. RLIMIT_NPROC does that for users other than root, whom the
     kernel exempts; this count holds for root too, checked every 10 ms."""
     pidfd = os.pidfd_open(pid)
     try:
@@ -133,14 +134,13 @@ def _watch(pid: int, processes: int) -> str | None:
             running = sum(1 for p in os.listdir("/proc") if p.isdigit())
             if running > processes + 3:  # + bubblewrap's init, this host, its child
                 _kill_leftovers()
-                return f"the policy started more than {processes} processes (stopped)"
+                return (
+                    -signal.SIGKILL,
+                    f"the policy started more than {processes} processes (stopped)",
+                )
     finally:
         os.close(pidfd)
-    status = os.waitpid(pid, 0)[1]
-    if os.WIFSIGNALED(status):
-        name = signal.Signals(os.WTERMSIG(status)).name
-        return f"the policy process was killed by {name} (a resource limit?)"
-    return None
+    return os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]), None
 
 
 def _warm_up() -> None:
@@ -181,12 +181,12 @@ def main(argv: list[str]) -> None:
                 sys.stdout.flush()
                 sys.stderr.flush()
                 os._exit(code)
-        reason = _watch(pid, int(limits["processes"]))
+        code, reason = _watch(pid, int(limits["processes"]))
         _kill_leftovers()
         _fresh_tmp()
         sys.stdout.flush()
         sys.stderr.flush()
-        conn.send_bytes(_encode({"ended": True, "reason": reason}))
+        conn.send_bytes(_encode({"ended": True, "exit_code": code, "reason": reason}))
 
 
 if __name__ == "__main__":

@@ -98,10 +98,12 @@ class RunOptions(_Strict):
     """Only the first ``limit`` episodes of the selection, in canonical order."""
     isolated: bool = False
     """Each policy in its own process that sees only observations."""
-    decision_timeout: float = Field(default=10.0, gt=0)
+    decision_timeout: float = Field(default=10.0, gt=0, allow_inf_nan=False)
     """Seconds one act() may take before the episode is stopped as failed."""
-    memory_mb: int | None = 4096
+    memory_mb: int | None = Field(default=4096, gt=0)
     """Memory limit of each policy process, MiB (isolated runs only; None: no limit)."""
+    setup_timeout: float = Field(default=120.0, gt=0, allow_inf_nan=False)
+    """Seconds a sandbox may take to start and a robot's policy to be built (isolated runs)."""
 
 
 class Machine(_Strict):

@@ -3,9 +3,12 @@ and resuming a folder (checking what it holds, dropping a torn tail) so a run ma
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
 import platform
 import subprocess
+from collections.abc import Iterator
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
@@ -129,10 +132,11 @@ def close_session(out: Path, provenance: Provenance, interrupted: bool, ran: int
 def open_record(
     out: Path, ds: Dataset, keys: list[EpisodeKey], provenance: Provenance, session: Session
 ) -> tuple[Provenance, set[tuple], int]:
-    """Start ``out`` afresh or resume the run it holds, and write its provenance.
+    """Start ``out`` afresh or resume the run it holds.
 
-    Returns the provenance (a resumed one gains ``session``), the line keys already recorded,
-    and how many of them failed."""
+    Returns the provenance to write once there is something to play (a resumed one gains
+    ``session``), the line keys already recorded, and how many of them failed. A folder holding
+    episodes but no provenance is refused, never appended to."""
     done_keys: set[tuple] = set()
     if (out / "provenance.json").exists():
         old = read_provenance(out)
@@ -157,11 +161,43 @@ def open_record(
         done_keys = {old_line.key for old_line in recorded}
         failed = sum(old_line.error is not None for old_line in recorded)
         provenance = old.model_copy(update={"sessions": [*old.sessions, session]})
+    elif (out / EPISODES_FILE).exists():
+        raise RecordError(
+            f"{out / EPISODES_FILE}: a record without its provenance.json, so nothing says what "
+            "made it; refused rather than appended to: move it away or use another --out"
+        )
     else:
-        out.mkdir(parents=True, exist_ok=True)
         failed = 0
-    write_provenance(out, provenance)
     return provenance, done_keys, failed
+
+
+OUTPUT_LOG = "policy-output.log"
+"""What isolated policies printed, per episode and robot (capped), for debugging."""
+
+LOCK_FILE = ".run.lock"
+
+
+@contextlib.contextmanager
+def locked(out: Path) -> Iterator[None]:
+    """Hold the run folder for one run: a second run into it is refused while the first lives.
+
+    An advisory ``flock``: the kernel releases it when the process dies, however it dies."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        handle = (out / LOCK_FILE).open("a")
+    except OSError as exc:
+        raise RunError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.close()
+        raise RunError(f"{out}: another run is writing into this folder; wait for it") from None
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            (out / LOCK_FILE).unlink()
+        handle.close()
 
 
 def sync(*files: Any) -> None:

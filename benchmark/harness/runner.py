@@ -22,10 +22,12 @@ from pathlib import Path
 from benchmark.dataset import Dataset
 from benchmark.harness.episode_player import EpisodePlayer, Played, record_episode
 from benchmark.harness.executors import Results, check_executor, play_all
-from benchmark.harness.records import EPISODES_FILE, TIMINGS_FILE, RunOptions
+from benchmark.harness.records import EPISODES_FILE, TIMINGS_FILE, RunOptions, write_provenance
 from benchmark.harness.run_folder import (
+    OUTPUT_LOG,
     close_session,
     identity_differences,
+    locked,
     make_provenance,
     new_session,
     open_record,
@@ -93,19 +95,22 @@ def run_submission(
     sub, ds, keys = plan_run(folder, options)
     session = new_session(executor, workers)
     provenance = make_provenance(sub, portable_path(folder), ds, options, len(keys), session)
-    provenance, done_keys, failed = open_record(out, ds, keys, provenance, session)
-
-    todo = [k for k in keys if line_key(ds, k) not in done_keys]
-    already = len(keys) - len(todo)
-    if on_start is not None:
-        on_start(len(keys), already)
-    player_args = (str(sub.root), sub.manifest.entry_point, options.dataset,
-                   options.model_dump_json())  # fmt: skip
-    results = play_all(executor, player_args, todo, workers, ds, address)
-    ran, failed, interrupted = _record_in_order(
-        out, ds, todo, results, already, len(keys), failed, progress
-    )
-    close_session(out, provenance, interrupted, ran)
+    with locked(out):
+        provenance, done_keys, failed = open_record(out, ds, keys, provenance, session)
+        todo = [k for k in keys if line_key(ds, k) not in done_keys]
+        already = len(keys) - len(todo)
+        if on_start is not None:
+            on_start(len(keys), already)
+        if not todo:  # a complete record stays exactly as it is
+            return RunSummary(out, len(keys), already, 0, failed, False)
+        write_provenance(out, provenance)
+        player_args = (str(sub.root), sub.manifest.entry_point, options.dataset,
+                       options.model_dump_json())  # fmt: skip
+        results = play_all(executor, player_args, todo, workers, ds, address)
+        ran, failed, interrupted = _record_in_order(
+            out, ds, todo, results, already, len(keys), failed, progress
+        )
+        close_session(out, provenance, interrupted, ran)
     return RunSummary(out, len(keys), already, ran, failed, interrupted)
 
 
@@ -130,10 +135,17 @@ def _record_in_order(
             for index, played in results:
                 buffer[index] = played
                 while next_to_write in buffer:
-                    line, wall, broke = buffer.pop(next_to_write)
-                    episodes.write(line.encode())
+                    line, wall, broke, printed = buffer.pop(next_to_write)
                     key = line_key(ds, todo[next_to_write])
+                    # The timing reaches the OS before its episode, so a kill -9 can lose an
+                    # episode (redone on resume) but never the timing of a recorded one.
                     timings.write(json.dumps({"episode": key, "wall_s": round(wall, 6)}) + "\n")
+                    timings.flush()
+                    episodes.write(line.encode())
+                    episodes.flush()
+                    if printed:
+                        with (out / OUTPUT_LOG).open("a", encoding="utf-8") as log:
+                            log.write(printed)
                     next_to_write += 1
                     ran += 1
                     failed += broke
