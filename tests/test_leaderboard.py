@@ -15,10 +15,12 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
+from benchmark import PACKAGE_ROOT
 from benchmark.cli.leaderboard import app as leaderboard_app
 from benchmark.dataset import load_dataset
 from benchmark.harness.records import PROVENANCE_FILE
 from benchmark.harness.runner import default_options, run_submission
+from benchmark.harness.submission import code_digest, read_manifest
 from benchmark.leaderboard import build, build_from_scores
 from benchmark.leaderboard import builder as leaderboard_builder
 from benchmark.leaderboard.builder import (
@@ -340,18 +342,28 @@ def test_building_twice_gives_identical_files(
 
 
 def hostile_records(records: Path, tmp_path: Path) -> Path:
-    """Both records, and a copy of random walk's under a manifest full of markup."""
+    """Both records, and a copy of random walk's, made by a copy of its code under a manifest
+    full of markup (score refuses a record whose manifest differs from its code folder's)."""
     root = tmp_path / "records"
     shutil.copytree(records, root)
+    code = tmp_path / "code" / "hostile_walk"
+    shutil.copytree(PACKAGE_ROOT / "baselines" / "random_walk", code)
+    manifest = read_manifest(code).model_copy(
+        update={"name": "hostile_walk", "description": f"A walk {HOSTILE[0]} and {HOSTILE[1]}",
+                "authors": list(HOSTILE), "paper": HOSTILE[1], "code": "javascript:alert(1)"}
+    )  # fmt: skip
+    fields = manifest.model_dump(exclude_none=True, exclude_defaults=True)
+    (code / "submission.toml").write_text(
+        "".join(f"{k} = {json.dumps(v)}\n" for k, v in fields.items()), encoding="utf-8"
+    )
     folder = root / "hostile_walk" / "runs" / "usar-v1-test"
     shutil.copytree(records / "random_walk" / "runs" / "usar-v1-test", folder)
     provenance = json.loads((folder / PROVENANCE_FILE).read_text(encoding="utf-8"))
     sub = provenance["submission"]
-    sub["name"] = sub["manifest"]["name"] = "hostile_walk"
-    sub["manifest"].update(
-        description=f"A walk {HOSTILE[0]} and {HOSTILE[1]}", authors=list(HOSTILE),
-        paper=HOSTILE[1], code="javascript:alert(1)",
-    )  # fmt: skip
+    sub["name"] = "hostile_walk"
+    sub["folder"] = code.as_posix()
+    sub["manifest"] = read_manifest(code).model_dump()
+    sub["code_sha256"] = code_digest(code)
     (folder / PROVENANCE_FILE).write_text(json.dumps(provenance), encoding="utf-8")
     return root
 

@@ -4,15 +4,11 @@ Built on the simulator's maps and trajectories; used by the command line, the le
 the dataset sheets. Never imported by the simulator or the harness.
 """
 
-from benchmark.render.figures import (
-    first_seen_steps,
-    frame_steps,
-    robot_colour,
-    save_episode_gif,
-    save_episode_png,
-    save_map_png,
-    save_map_sheet,
-)
+from benchmark.render.draw import robot_colour
+from benchmark.render.gif import frame_steps, save_episode_gif
+from benchmark.render.maps import save_map_png, save_map_sheet
+from benchmark.render.png import save_episode_png
+from benchmark.render.sight import first_seen_steps
 
 __all__ = [
     "first_seen_steps",
