@@ -103,10 +103,17 @@ def test_the_submission_checker_objects_to_the_simulator(tmp_path: Path) -> None
 
 
 def test_old_public_paths_still_work() -> None:
+    import importlib
+
     import benchmark.api.planning as planning
     import benchmark.api.policy as policy
-    import benchmark.planning as old_planning
-    import benchmark.policy as old_policy
+
+    for name in ("benchmark.planning", "benchmark.policy"):
+        sys.modules.pop(name, None)
+    with pytest.warns(DeprecationWarning, match="benchmark.policy is deprecated"):
+        old_policy = importlib.import_module("benchmark.policy")
+    with pytest.warns(DeprecationWarning, match="benchmark.planning is deprecated"):
+        old_planning = importlib.import_module("benchmark.planning")
 
     assert old_policy.Action is policy.Action and old_policy.Observation is policy.Observation
     assert old_planning.nearest_frontier is planning.nearest_frontier

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.planning import frontier_mask, information_gain, path_distances
-from benchmark.policy import Action, Cell, Observation, RobotContext
+from benchmark.api.planning import frontier_mask, information_gain, path_distances
+from benchmark.api.policy import Action, Cell, Observation, RobotContext
 
 # ----------------------------------------------------------------------------------- parameters
 

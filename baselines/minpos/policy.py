@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmark.planning import frontier_mask, path_distances
-from benchmark.policy import Action, Observation, RobotContext
+from benchmark.api.planning import frontier_mask, path_distances
+from benchmark.api.policy import Action, Observation, RobotContext
 
 MAX_AGE: int | None = None
 """Oldest teammate position used, in steps since it was learnt (None: every last known position).

@@ -7,8 +7,8 @@ being a frontier, or the simulator reports it unreachable.
 
 from __future__ import annotations
 
-from benchmark.planning import nearest_frontier, target_spent
-from benchmark.policy import Action, Cell, Observation, RobotContext
+from benchmark.api.planning import nearest_frontier, target_spent
+from benchmark.api.policy import Action, Cell, Observation, RobotContext
 
 
 class NearestFrontier:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from benchmark.protocol import MOVES
+from benchmark.api.protocol import MOVES
 
 MOVE_DR = np.array([m[0] for m in MOVES], dtype=np.int64)
 MOVE_DC = np.array([m[1] for m in MOVES], dtype=np.int64)

@@ -24,9 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.geometry import interior_table, offsets
-from benchmark.planning import information_gain, nearest_frontier
-from benchmark.policy import Action, Observation, RobotContext
+from benchmark.api.geometry import interior_table, offsets
+from benchmark.api.planning import information_gain, nearest_frontier
+from benchmark.api.policy import Action, Observation, RobotContext
 
 from . import dvf  # numba kernels, cached on disk under the package's stable name
 

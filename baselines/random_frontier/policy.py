@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmark.planning import frontier_mask, path_distances, target_spent
-from benchmark.policy import Action, Cell, Observation, RobotContext
+from benchmark.api.planning import frontier_mask, path_distances, target_spent
+from benchmark.api.policy import Action, Cell, Observation, RobotContext
 
 
 class RandomFrontier:

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from functools import cache
 
-from benchmark.policy import Action, Observation, RobotContext
-from benchmark.protocol import MOVES
+from benchmark.api.policy import Action, Observation, RobotContext
+from benchmark.api.protocol import MOVES
 
 _BATCH = 512
 _FREE = 0

@@ -19,8 +19,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from benchmark.planning import frontier_cells, information_gain, path_distances
-from benchmark.policy import Action, Cell, Observation, RobotContext
+from benchmark.api.planning import frontier_cells, information_gain, path_distances
+from benchmark.api.policy import Action, Cell, Observation, RobotContext
 
 from .visibility import visible_from
 

@@ -18,7 +18,7 @@ from functools import cache
 
 import numpy as np
 
-from benchmark.geometry import interior_table
+from benchmark.api.geometry import interior_table
 
 
 @cache
