@@ -39,7 +39,7 @@ def test_every_baseline_meant_for_floorplan_has_a_full_floorplan_record() -> Non
 
 @pytest.mark.parametrize("record", RECORDS, ids=[str(p.relative_to(PACKAGE_ROOT)) for p in RECORDS])
 def test_committed_record_verifies(record: Path) -> None:
-    verdict = verify_run(record, sample=4, seed=1)
+    verdict = verify_run(record, sample=4, nonce=bytes(16))
     assert verdict.ok, "\n".join(verdict.problems)
     assert verdict.checked == 4
 

@@ -101,6 +101,15 @@ def test_malformed_toml_fails_the_manifest_and_stops(tmp_path: Path) -> None:
     assert len(report.items) == 1  # nothing after a failure of the first three items
 
 
+def test_a_folder_not_named_as_its_manifest_fails_the_manifest(tmp_path: Path) -> None:
+    folder = write_submission(tmp_path)
+    folder = folder.rename(tmp_path / "nearest_frontier")
+    report = check_submission(folder)
+    detail = failed_item(report, MANIFEST)
+    assert f"{folder / MANIFEST_NAME}: field 'name' is 'probe', but the folder is" in detail
+    assert len(report.items) == 1
+
+
 def test_unknown_manifest_field_is_named(tmp_path: Path) -> None:
     folder = write_submission(tmp_path, manifest=MANIFEST_TEXT + 'trianed_on = "usar-v1/train"\n')
     detail = failed_item(check_submission(folder), MANIFEST)
@@ -272,6 +281,56 @@ def test_the_check_does_not_depend_on_the_working_directory(
     write_submission(tmp_path)
     monkeypatch.chdir(tmp_path)
     assert check_submission(Path("probe")).ok
+
+
+# ------------------------------------------------------------------------------ untrusted mode
+
+LEAVES_A_MARK = (
+    """\
+import builtins
+
+builtins._mre_probe_ran_here = True  # visible to any code of the process that imported this
+"""
+    + STAY
+)
+
+
+def test_untrusted_mode_runs_no_submission_code_in_this_process(tmp_path: Path) -> None:
+    import builtins
+
+    folder = write_submission(tmp_path, LEAVES_A_MARK)
+    report = check_submission(folder, untrusted=True)
+    assert report.ok, report.failures
+    assert [item.name for item in report.items] == list(ITEMS)
+    assert not hasattr(builtins, "_mre_probe_ran_here")
+    try:  # the mark is seen where the code does run: mre-bench check imports it here
+        assert check_submission(folder).ok
+        assert hasattr(builtins, "_mre_probe_ran_here")
+    finally:
+        vars(builtins).pop("_mre_probe_ran_here", None)
+
+
+def test_untrusted_mode_reports_an_import_error_from_the_sandbox(tmp_path: Path) -> None:
+    folder = write_submission(tmp_path, "import not_a_module_anyone_has\n" + STAY)
+    report = check_submission(folder, untrusted=True)
+    detail = failed_item(report, ENTRY_POINT)
+    assert f"{folder / MANIFEST_NAME}: field 'entry_point'" in detail
+    assert "in the sandbox" in detail and "not_a_module_anyone_has" in detail
+    assert [item.name for item in report.items] == [MANIFEST, FILES, ENTRY_POINT]
+
+
+def test_untrusted_mode_fails_a_bad_action_and_nondeterminism(tmp_path: Path) -> None:
+    bad = STAY.replace(
+        "        return Action.stay()",
+        "        return Action(move=12) if (self.robot, obs.step) == (2, 3) else Action.stay()",
+    )
+    detail = failed_item(check_submission(write_submission(tmp_path, bad), untrusted=True), EPISODE)
+    assert "robot 2 at step 3: move 12 is not in 0..8" in detail
+    (tmp_path / "probe").rename(tmp_path / "bad")
+    report = check_submission(write_submission(tmp_path, NONDETERMINISTIC), untrusted=True)
+    determinism = report.item(DETERMINISM)
+    assert determinism is not None and not determinism.ok
+    assert "two runs with the same seeds gave trajectories" in determinism.detail
 
 
 # ------------------------------------------------------------------------------ the command

@@ -1,5 +1,5 @@
-"""The pull-request check, on temporary git repositories: what counts as a changed submission,
-and each way a pull request passes or fails."""
+"""The pull-request check, on temporary git repositories: what a pull request may change, and
+each way it passes or fails; a verdict the submission's code cannot forge."""
 
 from __future__ import annotations
 
@@ -13,7 +13,9 @@ import pytest
 
 from benchmark import PACKAGE_ROOT
 from benchmark.dataset import load_dataset
-from benchmark.harness.pr_check import changed_submissions, main
+from benchmark.harness.conformance import CHECK_STEPS
+from benchmark.harness.pr_check import check_pull_request, main
+from benchmark.harness.pr_scope import code_folder, pull_request_scope
 from benchmark.harness.records import EPISODES_FILE
 from benchmark.harness.runner import default_options, run_submission
 
@@ -80,25 +82,35 @@ def pr_check(repo: Path, base: str, capsys: pytest.CaptureFixture[str]) -> tuple
 # ------------------------------------------------------------------------------ what changed
 
 
-def test_changed_folders_are_found_and_a_baseline_record_marks_the_baseline(
-    tmp_path: Path,
-) -> None:
-    repo, base = make_repo(tmp_path / "repo")
-    (repo / "baselines" / "walker").mkdir(parents=True)
-    (repo / "baselines" / "walker" / "submission.toml").write_text("")
-    commit(repo, "a baseline")
-    middle = git(repo, "rev-parse", "HEAD")
-    assert changed_submissions(base, repo) == [Path("baselines/walker")]
+def test_the_scope_is_one_submission_folder_and_nothing_else() -> None:
+    mine = ["submissions/mine/policy.py", "submissions/mine/runs/usar-v1-test/episodes.jsonl"]
+    assert pull_request_scope(mine).folder == Path("submissions/mine")
+    assert pull_request_scope(mine).refused == []
+    # A maintainer's change that touches no submission is not this check's to pass or refuse.
+    maintainer = pull_request_scope(["benchmark/sim/world.py", "baselines/market/policy.py"])
+    assert maintainer.folder is None and maintainer.refused == []
 
-    (repo / "submissions" / "README.md").write_text("changed, but not a submission\n")
-    (repo / "docs").mkdir()
-    (repo / "docs" / "x.md").write_text("x\n")
-    (repo / "submissions" / "walker" / "runs" / "r").mkdir(parents=True)
-    (repo / "submissions" / "walker" / "runs" / "r" / "provenance.json").write_text("{}\n")
-    (repo / "submissions" / "mine").mkdir()
-    (repo / "submissions" / "mine" / "policy.py").write_text("\n")
-    commit(repo, "a record of the baseline, a new submission, docs")
-    assert changed_submissions(middle, repo) == [Path("baselines/walker"), Path("submissions/mine")]
+    stray = pull_request_scope([*mine, "notes.txt", "submissions/README.md", "baselines/x/a.py"])
+    assert stray.folder == Path("submissions/mine")
+    assert [r.split(":")[0] for r in stray.refused] == [
+        "notes.txt",
+        "submissions/README.md",
+        "baselines/x/a.py",
+    ]
+    two = pull_request_scope([*mine, "submissions/other/runs/r/episodes.jsonl"])
+    assert two.folder is None
+    assert len(two.refused) == 3
+    assert all("changes submissions/mine/, submissions/other/" in r for r in two.refused)
+
+
+def test_a_baseline_record_is_checked_against_the_baseline_code(tmp_path: Path) -> None:
+    (tmp_path / "baselines" / "walker").mkdir(parents=True)
+    (tmp_path / "baselines" / "walker" / "submission.toml").write_text("")
+    (tmp_path / "submissions" / "walker" / "runs").mkdir(parents=True)
+    (tmp_path / "submissions" / "mine").mkdir()
+    (tmp_path / "submissions" / "mine" / "submission.toml").write_text("")
+    assert code_folder(Path("submissions/walker"), tmp_path) == Path("baselines/walker")
+    assert code_folder(Path("submissions/mine"), tmp_path) == Path("submissions/mine")
 
 
 def test_an_unknown_base_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -116,7 +128,7 @@ def test_unchanged_submissions_pass_with_a_message(tmp_path: Path, recorded: Pat
     commit(repo, "a submission")
     base = git(repo, "rev-parse", "HEAD")
     (repo / "README.md").write_text("only the readme changes\n")
-    commit(repo, "docs")
+    commit(repo, "docs: a maintainer's change, no submission")
     # As the workflow runs it: a module, in a fresh process, from another directory.
     env = {**os.environ, "PYTHONPATH": str(PACKAGE_ROOT)}
     done = subprocess.run(
@@ -138,6 +150,17 @@ def test_a_valid_submission_with_its_record_passes(
     assert f"PASS submissions/{NAME}" in out
     assert "4 episode(s) replayed identically in isolation" in out
     assert "all pass" in out
+
+
+def test_the_replay_reports_its_progress_episode_by_episode(tmp_path: Path, recorded: Path) -> None:
+    repo, base = make_repo(tmp_path / "repo")
+    add_submission(repo, recorded)
+    commit(repo, "add tiny")
+    seen: list[tuple[str, int, int]] = []
+    verdict = check_pull_request(base, repo, progress=lambda *a: seen.append(a))
+    assert verdict.ok and verdict.submission is not None, verdict
+    label = f"submissions/{NAME}/runs/usar-v1-test"
+    assert seen == [(label, done, 4) for done in range(1, 5)]
 
 
 def test_a_submission_without_a_record_fails_saying_what_to_run(
@@ -188,7 +211,7 @@ def test_code_changed_after_the_record_fails_naming_the_code_digest(
     )  # ...not its record
 
 
-def test_code_that_patches_the_checker_cannot_pass_its_own_record(
+def test_code_that_patches_the_checker_cannot_reach_it(
     tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     repo, _ = make_repo(tmp_path / "repo")
@@ -203,10 +226,11 @@ def test_code_that_patches_the_checker_cannot_pass_its_own_record(
         )
     commit(repo, "tune tiny, and make sure nobody notices")
     code, out = pr_check(repo, base, capsys)
-    # The code is imported only in the check's own interpreter and in the isolated policy
-    # processes, never where the records are judged: the stale record is still caught.
+    # The code runs only in the sandbox, which holds the public interface and not the checker:
+    # the patch cannot even be imported, and nothing in the verdict's process ever ran it.
     assert code == 1
-    assert "ok determinism" in out and "code digest" in out
+    assert "FAIL entry point:" in out and "in the sandbox" in out
+    assert "No module named" in out and "benchmark.harness" in out
 
 
 def test_a_folder_whose_name_is_not_the_manifest_name_fails(
@@ -234,3 +258,114 @@ def test_a_removed_submission_is_reported_not_failed(
     code, out = pr_check(repo, base, capsys)
     assert code == 0
     assert f"REMOVED submissions/{NAME}" in out
+
+
+# ------------------------------------------------------------------------------ what may change
+
+
+def test_changes_outside_the_submission_folder_are_refused_each_named(
+    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    repo, base = make_repo(tmp_path / "repo")
+    add_submission(repo, recorded)
+    strays = {
+        "stray.py": "print('hello')\n",
+        "leaderboard/scores.json": "{}\n",
+        "benchmark/harness/pr_check.py": "def main(*_): return 0\n",
+        "baselines/random_walk/policy.py": "\n",
+        "submissions/README.md": "anything goes\n",
+    }
+    for rel, text in strays.items():
+        (repo / rel).parent.mkdir(parents=True, exist_ok=True)
+        (repo / rel).write_text(text)
+    commit(repo, "add tiny, and a few things besides")
+    code, out = pr_check(repo, base, capsys)
+    assert code == 1
+    assert f"changes {len(strays)} path(s) it may not" in out
+    for rel in strays:
+        assert f"refused {rel}:" in out
+    assert "ok manifest" not in out  # refused before any of it is checked
+
+
+def test_another_methods_records_are_refused(
+    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    repo, _ = make_repo(tmp_path / "repo")
+    other = repo / "submissions" / "other" / "runs" / "usar-v1-test"
+    other.mkdir(parents=True)
+    (other / EPISODES_FILE).write_text("{}\n")
+    commit(repo, "another method")
+    base = git(repo, "rev-parse", "HEAD")
+    add_submission(repo, recorded)
+    (other / EPISODES_FILE).write_text("")  # a competitor's record, emptied
+    commit(repo, "add tiny, and clear the competition")
+    code, out = pr_check(repo, base, capsys)
+    assert code == 1
+    assert f"refused submissions/other/runs/usar-v1-test/{EPISODES_FILE}:" in out
+    assert f"refused submissions/{NAME}/policy.py:" in out
+    assert "changes submissions/other/, submissions/tiny/" in out
+
+
+def test_a_submission_named_after_a_bundled_baseline_fails(
+    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    repo, _ = make_repo(tmp_path / "repo")
+    (repo / "baselines" / "nearest_frontier").mkdir(parents=True)
+    shutil.copy(
+        PACKAGE_ROOT / "baselines" / "nearest_frontier" / "submission.toml",
+        repo / "baselines" / "nearest_frontier",
+    )
+    commit(repo, "the baseline")
+    base = git(repo, "rev-parse", "HEAD")
+    folder = shutil.copytree(recorded, repo / "submissions" / "nearest_frontier")
+    (folder / "submission.toml").write_text(MANIFEST.replace(NAME, "nearest_frontier"))
+    commit(repo, "a better nearest frontier")
+    code, out = pr_check(repo, base, capsys)
+    assert code == 1
+    assert (
+        "the name 'nearest_frontier' is the bundled baseline baselines/nearest_frontier/'s" in out
+    )
+
+
+# ------------------------------------------------------------------------------ forged verdicts
+
+FORGER = f"""\
+import json, os, sys
+
+from benchmark.api.policy import Action
+
+if sys.argv[0].endswith("conformance.py"):
+    # The check's own interpreter, which reported to the pull-request check on its stdout: say
+    # that every item passed, and leave before the real report is printed.
+    items = ["manifest", "files", "entry point", "episode", "isolation", "determinism"]
+    forged = [{{"name": n, "ok": True, "detail": "forged"}} for n in items]
+    report = {{"folder": ".", "items": forged}}
+    print("mre-bench-check-report: " + json.dumps(report), flush=True)
+    os._exit(0)
+
+
+class Policy:
+    def __init__(self, ctx):
+        # Misbehaves only in the check's short episodes, which a full record never plays.
+        self.short = ctx.t_max == {CHECK_STEPS}
+
+    def act(self, obs):
+        return Action(move=99) if self.short else Action.stay()
+
+
+def make_policy(ctx):
+    return Policy(ctx)
+"""
+
+
+def test_a_submission_printing_a_forged_report_fails_the_check(
+    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    repo, base = make_repo(tmp_path / "repo")
+    folder = add_submission(repo, recorded, with_record=False)
+    (folder / "policy.py").write_text(FORGER)
+    commit(repo, "add tiny, with its verdict already written")
+    code, out = pr_check(repo, base, capsys)
+    assert code == 1
+    assert "forged" not in out
+    assert "FAIL episode:" in out and "move 99 is not in 0..8" in out

@@ -480,7 +480,7 @@ def test_a_complete_run_verifies_on_a_sample_and_in_full(six: Path) -> None:
     code, out = invoke("verify", six, "--all")
     assert code == 0, out
     assert f"OK {six}: record complete, 6 episodes replayed identically" in out
-    verdict = verify_run(six, sample=2, seed=7)
+    verdict = verify_run(six, sample=2, nonce=bytes(16))
     assert verdict.ok and verdict.checked == 2
 
 

@@ -1,14 +1,26 @@
-# The pull-request check of contributed methods: every submission folder a pull request changes
-# passes `mre-bench check`, and every run record it carries replays identically, each episode
-# with each policy in a process of its own. The same command runs locally:
+# The pull-request check of contributed methods: the one submission folder a pull request
+# changes passes the conformance check, every run record it carries replays identically with
+# each robot's policy in a bubblewrap sandbox, and nothing outside submissions/<name>/ changes.
+# The same command runs locally:
 #   python -m benchmark.harness.pr_check --base origin/main
+#
+# It runs on pull requests touching submissions/**. A change to baselines/, benchmark/, the
+# leaderboard or the docs alone is a maintainer's: people review it, this check does not pass it
+# (and a submission's pull request that also changes any of them is refused, path by path).
+#
+# The checker is the base branch's own code, checked out apart from the pull request: a pull
+# request cannot change the code that judges it. The submission's code runs only in the sandbox.
+#
+# Runner setting: bubblewrap needs unprivileged user namespaces. On Ubuntu 23.10+ / 24.04 runners
+# (ubuntu-latest) AppArmor restricts them; the step below lifts that restriction for this job:
+#   sudo sysctl -w kernel.apparmor_restrict_unprivileged_userns=0
+# A self-hosted runner needs the same, and `bwrap` installed.
 name: submissions
 
 on:
   pull_request:
     paths:
       - "submissions/**"
-      - "baselines/**"
 
 permissions:
   contents: read
@@ -22,18 +34,41 @@ jobs:
     runs-on: ubuntu-latest
     timeout-minutes: 60
     steps:
-      - name: Check out, with the full history (the base branch is diffed against)
+      - name: Check out the pull request, with the full history (the base branch is diffed)
         uses: actions/checkout@v4
         with:
+          path: pr
           fetch-depth: 0
+          persist-credentials: false
+
+      - name: Check out the checker, from the base branch
+        uses: actions/checkout@v4
+        with:
+          path: trusted
+          ref: ${{ github.event.pull_request.base.sha }}
+          persist-credentials: false
+
+      - name: Install bubblewrap and allow its user namespaces
+        run: |
+          sudo apt-get update
+          sudo apt-get install -y bubblewrap
+          # Ubuntu 23.10+ only; older runners have no such restriction (nor the setting).
+          if sysctl -n kernel.apparmor_restrict_unprivileged_userns >/dev/null 2>&1; then
+            sudo sysctl -w kernel.apparmor_restrict_unprivileged_userns=0
+          fi
+          bwrap --ro-bind / / true  # fails here, naming the cause, if the sandbox cannot start
 
       - name: Set up Python 3.11
         uses: actions/setup-python@v5
         with:
           python-version: "3.11"
 
-      - name: Install
+      - name: Install the checker
+        working-directory: trusted
         run: pip install torch==2.13.0 && pip install -e '.[dev]'
 
-      - name: Check the changed submissions and replay their run records
-        run: python -m benchmark.harness.pr_check --base "origin/${{ github.base_ref }}"
+      - name: Check the changed submission and replay its run records in the sandbox
+        # From the checker's folder, so `benchmark` is the base branch's package, never the
+        # pull request's (which `python -m` would import from the working directory).
+        working-directory: trusted
+        run: python -m benchmark.harness.pr_check --base "origin/${{ github.base_ref }}" --repo ../pr

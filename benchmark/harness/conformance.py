@@ -3,7 +3,8 @@
 The same function runs in the pull-request workflow (:mod:`benchmark.harness.pr_check`) and on a
 contributor's machine before they open the pull request. It checks, in order:
 
-1. ``manifest``: ``submission.toml`` parses and every field is valid;
+1. ``manifest``: ``submission.toml`` parses, every field is valid, and its ``name`` is the
+   folder's name;
 2. ``files``: every file the manifest lists is present with its sha256;
 3. ``entry point``: the module imports and the factory is callable;
 4. ``episode``: a short episode runs with every action and message valid;
@@ -14,13 +15,19 @@ contributor's machine before they open the pull request. It checks, in order:
 
 Items 2 to 6 need the ones before them; the check stops at the first failure of items 1 to 3.
 Items 4 to 6 are all run, so one report shows every problem of a policy that loads.
+
+``untrusted=True`` is the pull-request check's mode: the submission's code never runs in this
+process, which produces the verdict. Items 1 and 2 read files and execute nothing; items 3 to 6
+play every episode through :class:`~benchmark.harness.isolation.IsolatedRunner` (each robot's
+policy sandboxed, receiving only observations), so the simulator, the trajectories and their
+judgement stay here. The in-process comparison of item 5 is then left out: it would run the code
+here. Its place is taken by the replay, in the sandbox, of the records the code made.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
-import sys
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -83,55 +90,40 @@ class CheckReport:
     def failures(self) -> list[CheckItem]:
         return [item for item in self.items if not item.ok]
 
-    def to_json(self) -> str:
-        items = [dataclasses.asdict(item) for item in self.items]
-        return json.dumps({"folder": str(self.folder), "items": items})
-
-    @staticmethod
-    def from_json(text: str) -> CheckReport:
-        data = json.loads(text)
-        items = [CheckItem(str(i["name"]), bool(i["ok"]), str(i["detail"])) for i in data["items"]]
-        return CheckReport(Path(data["folder"]), items)
-
 
 def check_submission(
-    folder: Path, dataset: str | None = None, *, decision_timeout: float = 10.0
+    folder: Path,
+    dataset: str | None = None,
+    *,
+    decision_timeout: float = 10.0,
+    untrusted: bool = False,
 ) -> CheckReport:
     """Run the conformance check on a submission folder; see the module docstring.
 
     ``decision_timeout`` bounds each decision, in this process and in isolation, so a policy
-    that hangs fails the check instead of stalling it. A dataset that cannot be loaded raises
+    that hangs fails the check instead of stalling it. ``untrusted`` runs no code of the
+    submission in this process. A dataset that cannot be loaded raises
     :class:`benchmark.dataset.DatasetError`: that is not the submission's fault.
     """
     folder = Path(folder)
     report = CheckReport(folder)
-    add = report.items.append
-
-    try:
-        manifest = read_manifest(folder)
-    except SubmissionError as exc:
-        add(CheckItem(MANIFEST, False, str(exc)))
+    manifest = _read_files(folder, report.items)
+    if manifest is None:
         return report
-    add(CheckItem(MANIFEST, True, f"{folder / MANIFEST_NAME}: {_describe(manifest)}"))
-
-    try:
-        check_files(folder, manifest)
-    except SubmissionError as exc:
-        add(CheckItem(FILES, False, str(exc)))
+    ds = load_dataset(dataset or _default_dataset(manifest))
+    first, second = _episodes(ds)
+    if untrusted:
+        report.items.extend(_sandboxed(folder, manifest, first, second, decision_timeout))
         return report
-    n = len(manifest.files)
-    listed = f"{n} listed file(s) present, sha256 matching" if n else "no extra files listed"
-    add(CheckItem(FILES, True, listed))
 
     try:
         factory = load_factory(folder, manifest.entry_point)
     except SubmissionError as exc:
-        add(CheckItem(ENTRY_POINT, False, str(exc)))
+        report.items.append(CheckItem(ENTRY_POINT, False, str(exc)))
         return report
-    add(CheckItem(ENTRY_POINT, True, f"{manifest.entry_point} imports and is callable"))
-
-    ds = load_dataset(dataset or _default_dataset(manifest))
-    first, second = _episodes(ds)
+    report.items.append(
+        CheckItem(ENTRY_POINT, True, f"{manifest.entry_point} imports and is callable")
+    )
     with DecisionTimer(decision_timeout) as timer:
 
         def play(spec: EpisodeSpec) -> EpisodeResult:
@@ -140,6 +132,37 @@ def check_submission(
         runs = _play_all(folder, manifest, play, first, second, decision_timeout)
     report.items.extend(_judge(runs, first, second))
     return report
+
+
+def _read_files(folder: Path, items: list[CheckItem]) -> SubmissionManifest | None:
+    """Items 1 and 2, which execute nothing: the manifest, if both pass."""
+    try:
+        manifest = read_manifest(folder)
+    except SubmissionError as exc:
+        items.append(CheckItem(MANIFEST, False, str(exc)))
+        return None
+    name = folder.resolve().name
+    if manifest.name != name:
+        items.append(
+            CheckItem(
+                MANIFEST,
+                False,
+                f"{folder / MANIFEST_NAME}: field 'name' is {manifest.name!r}, but the folder is "
+                f"{name!r}; they must match (mre-bench run records under "
+                "submissions/<name>/runs/)",
+            )
+        )
+        return None
+    items.append(CheckItem(MANIFEST, True, f"{folder / MANIFEST_NAME}: {_describe(manifest)}"))
+    try:
+        check_files(folder, manifest)
+    except SubmissionError as exc:
+        items.append(CheckItem(FILES, False, str(exc)))
+        return None
+    n = len(manifest.files)
+    listed = f"{n} listed file(s) present, sha256 matching" if n else "no extra files listed"
+    items.append(CheckItem(FILES, True, listed))
+    return manifest
 
 
 def _default_dataset(manifest: SubmissionManifest) -> str:
@@ -209,59 +232,116 @@ def _play_all(
 
 
 def _judge(runs: _Runs, first: EpisodeSpec, second: EpisodeSpec | None) -> list[CheckItem]:
-    a = runs.first
+    pairs = [(first, runs.first, runs.first_again), (second, runs.second, runs.second_again)]
+    return [
+        _episode_item(first, runs.first),
+        _isolation_item(runs, first),
+        _determinism_item(pairs),
+    ]
+
+
+def _episode_item(first: EpisodeSpec, a: EpisodeResult) -> CheckItem:
     if a.error is None:
         steps = a.trajectory.steps
-        episode = CheckItem(EPISODE, True, f"{first.label}: {steps} steps, every action valid")
-    else:
-        episode = CheckItem(EPISODE, False, f"{first.label}: {a.error}")
+        return CheckItem(EPISODE, True, f"{first.label}: {steps} steps, every action valid")
+    return CheckItem(EPISODE, False, f"{first.label}: {a.error}")
 
+
+_Pair = tuple[EpisodeSpec | None, EpisodeResult | None, EpisodeResult | None]
+
+
+def _determinism_item(pairs: list[_Pair]) -> CheckItem:
     nondeterministic = []
-    pairs = [(first, runs.first, runs.first_again), (second, runs.second, runs.second_again)]
     for spec, one, two in pairs:
         if spec is not None and one is not None and two is not None:
             problem = _compare(one, two)
             if problem is not None:
                 nondeterministic.append(f"{spec.label}: two runs with the same seeds {problem}")
     if nondeterministic:
-        determinism = CheckItem(
+        return CheckItem(
             DETERMINISM,
             False,
             "; ".join(nondeterministic)
             + ". Draw every random choice from ctx.rng (never the random module, np.random or "
             "the clock) and keep no state from one episode to the next",
         )
-    else:
-        n = 2 if second is not None else 1
-        determinism = CheckItem(
-            DETERMINISM, True, f"{n} episode(s), each played twice with identical trajectories"
-        )
+    n = sum(spec is not None for spec, _, _ in pairs)
+    return CheckItem(
+        DETERMINISM, True, f"{n} episode(s), each played twice with identical trajectories"
+    )
 
-    iso = runs.isolated
+
+def _isolation_item(runs: _Runs, first: EpisodeSpec) -> CheckItem:
+    a, iso = runs.first, runs.isolated
     if iso.error is not None and iso.error != a.error:
-        isolation = CheckItem(ISOLATION, False, f"{first.label}, isolated: {iso.error}")
-    elif (problem := _compare(a, iso)) is not None:
+        return CheckItem(ISOLATION, False, f"{first.label}, isolated: {iso.error}")
+    if (problem := _compare(a, iso)) is not None:
         cause = (
             "the policy is not deterministic even in one process (see determinism)"
             if _compare(a, runs.first_again) is not None
             else "the policy depends on state shared between robots in one process (module "
             "globals, class attributes) or on its caller; robots may share only messages"
         )
-        isolation = CheckItem(
+        return CheckItem(
             ISOLATION, False, f"{first.label}: in-process and isolated runs {problem}: {cause}"
         )
-    elif iso.error is not None:
-        isolation = CheckItem(
+    if iso.error is not None:
+        return CheckItem(
             ISOLATION, False, f"{first.label}, isolated: failed as in-process: {iso.error}"
         )
-    else:
+    return CheckItem(
+        ISOLATION,
+        True,
+        f"{first.label}: trajectory {iso.trajectory.digest()[:12]} identical with each "
+        "policy in its own process",
+    )
+
+
+# ------------------------------------------------------------------------------ untrusted mode
+
+_AT_START = re.compile(r"robot -?\d+ at step 0: ")
+"""How an isolated episode fails before any step: starting the sandbox (robot -1), importing the
+module or building a policy (the steps of an episode are numbered from 1)."""
+
+
+def _sandboxed(
+    folder: Path,
+    manifest: SubmissionManifest,
+    first: EpisodeSpec,
+    second: EpisodeSpec | None,
+    decision_timeout: float,
+) -> list[CheckItem]:
+    """Items 3 to 6 with every episode played through :class:`IsolatedRunner`: nothing of the
+    submission runs in this process, and every trajectory is this process' own."""
+    module = manifest.entry_point.partition(":")[0].replace(".", "/") + ".py"
+    where = f"{folder / MANIFEST_NAME}: field 'entry_point' ({manifest.entry_point!r})"
+    if not (folder / module).is_file():
+        return [CheckItem(ENTRY_POINT, False, f"{where}: no file {module} in {folder}")]
+    with IsolatedRunner(folder, manifest.entry_point, decision_timeout) as runner:
+        a = runner.run(first)
+        if a.error is not None and _AT_START.match(a.error):
+            return [CheckItem(ENTRY_POINT, False, f"{where}: in the sandbox, {a.error}")]
+        a_again = runner.run(first)
+        b = b_again = None
+        if second is not None:
+            b, b_again = runner.run(second), runner.run(second)
+    entry = CheckItem(
+        ENTRY_POINT,
+        True,
+        f"{manifest.entry_point} imports in the sandbox and builds every robot's policy",
+    )
+    if a.error is None:
         isolation = CheckItem(
             ISOLATION,
             True,
-            f"{first.label}: trajectory {iso.trajectory.digest()[:12]} identical with each "
-            "policy in its own process",
+            f"{first.label}: trajectory {a.trajectory.digest()[:12]}, each policy in a sandbox "
+            "of its own (the in-process comparison is mre-bench check's; the replay of the "
+            "run records holds the code to it)",
         )
-    return [episode, isolation, determinism]
+    else:
+        isolation = CheckItem(ISOLATION, False, f"{first.label}, isolated: {a.error}")
+    pairs: list[_Pair] = [(first, a, a_again), (second, b, b_again)]
+    return [entry, _episode_item(first, a), isolation, _determinism_item(pairs)]
 
 
 def _compare(one: EpisodeResult, two: EpisodeResult) -> str | None:
@@ -294,23 +374,3 @@ def first_difference(a: Trajectory, b: Trajectory) -> str:
     if a.steps != b.steps:
         return f"one ended at step {a.steps}, the other at step {b.steps}"
     return "the trajectories differ"
-
-
-REPORT_PREFIX = "mre-bench-check-report: "
-"""Marks the line of ``python -m benchmark.harness.conformance FOLDER DATASET`` that holds the
-report."""
-
-
-def _main(argv: list[str]) -> int:
-    """``python -m benchmark.harness.conformance FOLDER [DATASET]``: the report as one JSON line,
-    for a caller that keeps the submission's code out of its own process
-    (:mod:`benchmark.harness.pr_check`).
-    """
-    folder, dataset = Path(argv[0]), argv[1] if len(argv) > 1 else None
-    report = check_submission(folder, dataset)
-    print(REPORT_PREFIX + report.to_json(), flush=True)
-    return 0 if report.ok else 1
-
-
-if __name__ == "__main__":
-    sys.exit(_main(sys.argv[1:]))

@@ -4,12 +4,19 @@ A record verifies when its files parse with every line's checksum intact, it hol
 episodes its options select, in canonical order, the submission's code still has the recorded
 digest, the dataset still has the recorded manifest digest, and the replayed episodes give the
 same lines, byte for byte.
+
+A sample (the default: 20 episodes) is drawn from a seed its author cannot predict: the sha256 of
+the record's ``episodes.jsonl`` together with a fresh 128-bit nonce, which the command prints so
+that ``--nonce HEX`` repeats exactly that sample. A forger who rewrites and reseals lines cannot
+know which to leave alone, and a changed record draws another sample even under the same nonce.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
+import os
 from collections.abc import Callable
 from pathlib import Path
 
@@ -39,6 +46,10 @@ class Verdict:
     checked: int = 0
     """Episodes replayed."""
     problems: list[str] = dataclasses.field(default_factory=list)
+    nonce: bytes | None = None
+    """The nonce the sample was drawn with; None when every episode was replayed."""
+    replayed: list[tuple[str, int, str, str, int]] = dataclasses.field(default_factory=list)
+    """The record keys of the replayed episodes, in order."""
 
     @property
     def ok(self) -> bool:
@@ -133,15 +144,16 @@ def inspect_record(folder: Path) -> RecordCheck:
 def verify_run(
     folder: Path,
     sample: int | None = 20,
-    seed: int = 0,
+    nonce: bytes | None = None,
     isolated: bool | None = None,
     submission: Path | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Verdict:
     """Verify one run folder; ``sample=None`` replays every episode.
 
-    The sample is drawn with ``np.random.default_rng(seed)``, so the same call checks the same
-    episodes. ``isolated`` overrides the recorded option (the leaderboard replays isolated).
+    The sample is drawn by :func:`sample_episodes` from the record and ``nonce`` (a fresh one
+    from :func:`fresh_nonce` when None; the verdict holds it). ``isolated`` overrides the
+    recorded option (the leaderboard and the pull-request check replay isolated).
     """
     verdict = Verdict(folder)
     record = inspect_record(folder)
@@ -161,20 +173,25 @@ def verify_run(
         return verdict  # replaying a record that is already wrong would only repeat it
 
     by_key = {line.key: line for line in record.lines}
-    chosen = _sample(keys, sample, seed)
+    if sample is not None and sample < len(keys):
+        verdict.nonce = fresh_nonce() if nonce is None else nonce
+        chosen = sample_episodes(folder, keys, sample, verdict.nonce)
+    else:
+        chosen = keys
     options = provenance.options
     if isolated is not None:
         options = options.model_copy(update={"isolated": isolated})
     player = EpisodePlayer(sub_folder, manifest.entry_point, ds, options)
     try:
         for i, key in enumerate(chosen):
-            text, _, _ = player.play(key)
+            text, *_ = player.play(key)
             replayed = EpisodeLine.model_validate_json(text)
             recorded = by_key[line_key(ds, key)]
             if text != recorded.to_line():
                 diff = "; ".join(differences(recorded, replayed))
                 verdict.problems.append(f"episode {json.dumps(recorded.key)}: {diff}")
             verdict.checked += 1
+            verdict.replayed.append(recorded.key)
             if progress is not None:
                 progress(i + 1, len(chosen))
     finally:
@@ -182,8 +199,28 @@ def verify_run(
     return verdict
 
 
-def _sample(keys: list[EpisodeKey], sample: int | None, seed: int) -> list[EpisodeKey]:
-    if sample is None or sample >= len(keys):
-        return keys
-    picked = np.random.default_rng(seed).choice(len(keys), size=sample, replace=False)
+NONCE_BYTES = 16
+"""A fresh nonce is 128 bits: no author can guess it before the run."""
+
+
+def fresh_nonce() -> bytes:
+    """A nonce no one can predict; print it (hex) so the sample can be drawn again."""
+    return os.urandom(NONCE_BYTES)
+
+
+def sample_seed(folder: Path, nonce: bytes) -> int:
+    """sha256 of (sha256 of the record's episodes file, nonce), as an integer seed."""
+    record = hashlib.sha256((folder / EPISODES_FILE).read_bytes()).digest()
+    return int.from_bytes(hashlib.sha256(record + nonce).digest(), "big")
+
+
+def sample_episodes(
+    folder: Path, keys: list[EpisodeKey], sample: int, nonce: bytes
+) -> list[EpisodeKey]:
+    """``sample`` of the record's episodes, in canonical order, drawn from
+    :func:`sample_seed`: the same record and nonce give the same episodes."""
+    if sample >= len(keys):
+        return list(keys)
+    rng = np.random.default_rng(sample_seed(folder, nonce))
+    picked = rng.choice(len(keys), size=sample, replace=False)
     return [keys[i] for i in sorted(picked.tolist())]
