@@ -7,26 +7,24 @@ the simulator (maps, schedules, episode specs); imported by the harness, the env
 everything above them, never by the simulator.
 """
 
+from benchmark.dataset.base import DatasetError, UnknownDatasetError
+from benchmark.dataset.bundled import SPECS, USAR_V1
 from benchmark.dataset.generate import (
-    SPECS,
-    USAR_V1,
     build_dataset,
     diff_trees,
     episode_keys,
     rebuild_and_compare,
     schedule_id,
 )
+from benchmark.dataset.generators import GeneratorSpec
 from benchmark.dataset.manifest import (
     MANIFEST_NAME,
     SPLITS,
     ConditionSpec,
-    DatasetError,
     DatasetManifest,
     DatasetSpec,
-    GeneratorSpec,
     MapRecord,
     RulesSpec,
-    UnknownDatasetError,
     read_manifest,
 )
 from benchmark.dataset.store import Dataset, datasets_root, list_datasets, load_dataset

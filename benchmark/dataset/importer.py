@@ -18,7 +18,6 @@ import hashlib
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -29,20 +28,15 @@ from benchmark.api.protocol import (
     Rules,
     corner_starts,
 )
-from benchmark.dataset.generate import (
-    IDEAL,
-    Progress,
-    map_record,
-    write_dataset,
-)
+from benchmark.dataset.base import DatasetError
+from benchmark.dataset.bundled import IDEAL
+from benchmark.dataset.generate import Progress, map_record, write_dataset
+from benchmark.dataset.generators import ImportedGenerator, ImportedMap
 from benchmark.dataset.manifest import (
     DATASET_ID,
     SPLITS,
     ConditionSpec,
-    DatasetError,
     DatasetSpec,
-    ImportedGenerator,
-    ImportedMap,
     RulesSpec,
     Split,
 )
@@ -172,6 +166,10 @@ def find_map_files(src: Path) -> dict[Split, list[Path]]:
     return files
 
 
+Grids = dict[Split, list[np.ndarray]]
+Entries = dict[Split, list[ImportedMap]]
+
+
 def import_dataset(
     src: Path,
     name: str,
@@ -191,30 +189,33 @@ def import_dataset(
         )
     id_ = dataset_id(name)
     files = find_map_files(src)
-    spec_base: dict[str, Any] = {
-        "id": id_,
-        "version": int(DATASET_ID.match(id_).group(1)),  # type: ignore[union-attr]
-        "protocol": PROTOCOL_VERSION,
-        "start_corners": options.start_corners,
-        "replicates": options.replicates,
-        "conditions": tuple(ConditionSpec.of(c) for c in CONDITION_SETS[options.conditions]),
-    }
     bad = [c for c in options.start_corners if c not in START_CORNERS]
     if bad or not options.start_corners:
         raise DatasetError(f"start corners {bad}: expected some of {', '.join(START_CORNERS)}")
+    grids, entries = _read_maps(src, files, options)
+    spec = _imported_spec(src, id_, options, grids, entries)
+    maps = (
+        (map_record(split, i, grid, int(grid.sum()) / grid.size, 0, 0), grid)
+        for split in SPLITS
+        for i, grid in enumerate(grids[split])
+    )
+    return write_dataset(spec, out_dir, maps, progress)
+
+
+def _read_maps(
+    src: Path, files: dict[Split, list[Path]], options: ImportOptions
+) -> tuple[Grids, Entries]:
+    """Every map of every split, checked (or repaired) and unlike every other, and where each
+    came from; one :class:`DatasetError` lists every bad file."""
     problems: list[str] = []
-    grids: dict[Split, list[np.ndarray]] = {"train": [], "test": []}
-    entries: dict[Split, list[ImportedMap]] = {"train": [], "test": []}
+    grids: Grids = {"train": [], "test": []}
+    entries: Entries = {"train": [], "test": []}
     seen: dict[bytes, Path] = {}
     for split in SPLITS:
         for path in files[split]:
             rel = path.relative_to(src).as_posix()
             try:
-                grid = read_map_file(path)
-                if min(grid.shape) < 2:
-                    raise MapError(f"a map is at least 2x2 cells, this one is {grid.shape}")
-                starts = _starts(options.start_corners, grid.shape)
-                grid, repaired = _checked(grid, starts, options.repair)
+                grid, repaired = _read_checked(path, options)
             except MapError as exc:
                 problems.append(f"{path}: {exc}")
                 continue
@@ -233,20 +234,35 @@ def import_dataset(
             )
     if problems:
         raise DatasetError("\n".join([f"{src}: {len(problems)} map(s) refused", *problems]))
+    return grids, entries
+
+
+def _read_checked(path: Path, options: ImportOptions) -> tuple[np.ndarray, bool]:
+    """One map file, valid or repaired, and whether it was repaired."""
+    grid = read_map_file(path)
+    if min(grid.shape) < 2:
+        raise MapError(f"a map is at least 2x2 cells, this one is {grid.shape}")
+    starts = _starts(options.start_corners, grid.shape)
+    return _checked(grid, starts, options.repair)
+
+
+def _imported_spec(
+    src: Path, id_: str, options: ImportOptions, grids: Grids, entries: Entries
+) -> DatasetSpec:
+    """The dataset's definition; ``t_max`` and the seed default as :class:`ImportOptions` says."""
     largest = max(g.size for split in SPLITS for g in grids[split])
     t_max = options.t_max if options.t_max is not None else max(300, round(0.75 * largest))
     seed = options.seed if options.seed is not None else zlib.crc32(id_.encode())
-    spec = DatasetSpec(
-        **spec_base,
+    return DatasetSpec(
+        id=id_,
+        version=int(DATASET_ID.match(id_).group(1)),  # type: ignore[union-attr]
+        protocol=PROTOCOL_VERSION,
+        start_corners=options.start_corners,
+        replicates=options.replicates,
+        conditions=tuple(ConditionSpec.of(c) for c in CONDITION_SETS[options.conditions]),
         description=f"maps imported from {src.name}",
         generator=ImportedGenerator(
             name="imported", seed=seed, train=tuple(entries["train"]), test=tuple(entries["test"])
         ),
         rules=RulesSpec.of(Rules(t_max=t_max)),
     )
-    maps = (
-        (map_record(split, i, grid, int(grid.sum()) / grid.size, 0, 0), grid)
-        for split in SPLITS
-        for i, grid in enumerate(grids[split])
-    )
-    return write_dataset(spec, out_dir, maps, progress)

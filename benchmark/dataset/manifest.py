@@ -12,16 +12,62 @@ digests). Building a spec twice gives the same manifest, byte for byte.
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable
 from pathlib import Path, PurePosixPath
-from typing import Annotated, Literal
+from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from benchmark.api.protocol import START_CORNERS, Condition, Rules
-from benchmark.dataset.floorplan import Layout
+from benchmark.dataset.base import DatasetError, StrictModel, UnknownDatasetError
+
+# The generator models were first defined here; they stay importable from this module.
+from benchmark.dataset.generators import (
+    GENERATOR_TAGS,
+    ClutteredPart,
+    FloorplanGenerator,
+    FloorplanPart,
+    Generator,
+    GeneratorSpec,
+    ImportedGenerator,
+    ImportedMap,
+    LayoutSpec,
+    MapPart,
+    MixedGenerator,
+    map_shape,
+    part_of,
+)
 from benchmark.sim.schedule import SPLIT_CODES
 from benchmark.validation import format_errors
+
+__all__ = [
+    "DATASET_ID",
+    "GENERATOR_TAGS",
+    "MANIFEST_NAME",
+    "SPLITS",
+    "ClutteredPart",
+    "ConditionSpec",
+    "DatasetError",
+    "DatasetManifest",
+    "DatasetSpec",
+    "FloorplanGenerator",
+    "FloorplanPart",
+    "Generator",
+    "GeneratorSpec",
+    "ImportedGenerator",
+    "ImportedMap",
+    "LayoutSpec",
+    "MapPart",
+    "MapRecord",
+    "MixedGenerator",
+    "RulesSpec",
+    "Split",
+    "UnknownDatasetError",
+    "dump_manifest",
+    "map_shape",
+    "parse_manifest",
+    "part_of",
+    "read_manifest",
+]
 
 MANIFEST_NAME = "manifest.json"
 Split = Literal["train", "test"]
@@ -34,300 +80,7 @@ DATASET_ID = re.compile(r"^[a-z0-9][a-z0-9-]*-v([0-9]+)$")
 assert set(SPLITS) == set(SPLIT_CODES), "every split needs a code in benchmark.sim.schedule"
 
 
-class DatasetError(Exception):
-    """A dataset that cannot be loaded or does not match its manifest; the message names the file
-    and the field (or the schedule) that is wrong."""
-
-
-class UnknownDatasetError(DatasetError):
-    """No dataset of that id: a usage mistake; the message lists the available ids."""
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, use_attribute_docstrings=True)
-
-
-def _size(shape: tuple[int, int]) -> str:
-    return f"{shape[0]}x{shape[1]}"
-
-
-def _check_shape(v: tuple[int, int]) -> tuple[int, int]:
-    if min(v) < 2:
-        raise ValueError("a map is at least 2x2 cells")
-    return v
-
-
-def _one_shape(shapes: Iterable[tuple[int, int]]) -> tuple[int, int]:
-    found = sorted(set(shapes))
-    if len(found) != 1:
-        sizes = ", ".join(_size(s) for s in found)
-        raise DatasetError(f"the maps have several shapes ({sizes}); ask each map its own")
-    return found[0]
-
-
-def _check_density(v: tuple[float, float]) -> tuple[float, float]:
-    if not 0.0 <= v[0] <= v[1] < 1.0:
-        raise ValueError("expected 0 <= low <= high < 1")
-    return v
-
-
-class GeneratorSpec(_Model):
-    """How the maps are drawn: :func:`benchmark.sim.maps.generate_cluttered`, one stream per map."""
-
-    name: Literal["usar-cluttered"]
-    """Generator: uniformly random clutter, valid by rejection (``benchmark.sim.maps``)."""
-    seed: int = Field(ge=0)
-    """Dataset seed: map streams and every failure schedule and policy seed derive from it."""
-    shape: tuple[int, int]
-    """Map size (height, width), in cells."""
-    density_range: tuple[float, float]
-    """Obstacle density is drawn uniformly from [low, high) for each map draw."""
-    n_train: int = Field(ge=0)
-    """Number of training maps."""
-    n_test: int = Field(ge=0)
-    """Number of test maps."""
-    max_tries: int = Field(default=1000, ge=1)
-    """Draws the generator may reject (invalid maps) before it gives up on one map."""
-
-    @field_validator("shape")
-    @classmethod
-    def _shape_positive(cls, v: tuple[int, int]) -> tuple[int, int]:
-        return _check_shape(v)
-
-    @field_validator("density_range")
-    @classmethod
-    def _density_ordered(cls, v: tuple[float, float]) -> tuple[float, float]:
-        return _check_density(v)
-
-    @property
-    def parts(self) -> tuple[MapPart, ...]:
-        return (self,)
-
-    def describe(self) -> str:
-        low, high = self.density_range
-        return f"{self.name}, {_size(self.shape)}, density [{low:.2f}, {high:.2f})"
-
-
-class ClutteredPart(_Model):
-    """Maps of uniformly random clutter, as ``usar-cluttered``, but with walled-in free cells
-    filled (``generate_cluttered(fill_enclaves=True)``): rejection alone never ends on large maps.
-    """
-
-    name: Literal["cluttered"]
-    """Part kind: clutter with enclaves filled."""
-    shape: tuple[int, int]
-    """Size of this part's maps (height, width), in cells."""
-    density_range: tuple[float, float]
-    """Obstacle density drawn uniformly from [low, high) for each map draw, before filling."""
-    n_train: int = Field(ge=0)
-    """Training maps of this part."""
-    n_test: int = Field(ge=0)
-    """Test maps of this part."""
-    max_tries: int = Field(default=1000, ge=1)
-    """Draws the generator may reject before it gives up on one map."""
-
-    @field_validator("shape")
-    @classmethod
-    def _shape_positive(cls, v: tuple[int, int]) -> tuple[int, int]:
-        return _check_shape(v)
-
-    @field_validator("density_range")
-    @classmethod
-    def _density_ordered(cls, v: tuple[float, float]) -> tuple[float, float]:
-        return _check_density(v)
-
-    def describe(self) -> str:
-        low, high = self.density_range
-        return f"cluttered {_size(self.shape)}, density [{low:.2f}, {high:.2f}), enclaves filled"
-
-
-class LayoutSpec(_Model):
-    """Parameters of :func:`benchmark.dataset.floorplan.generate_floorplan`, mirroring its
-    ``Layout``."""
-
-    min_room: int
-    """Smallest side of a room (and of any part a cut leaves), in free cells."""
-    max_room: int
-    """A region whose longer side exceeds this is always cut."""
-    split_p: float
-    """Probability that a region between ``2 * min_room + 1`` and ``max_room`` cells is cut."""
-    corridor_min: int
-    """Regions whose longer side is at least this are cut by a corridor instead of a wall."""
-    corridor_width: int
-    """Free cells across a corridor."""
-    door_width: int
-    """Wall cells a door opens."""
-    extra_doors: float
-    """Probability of a door between two spaces already connected another way."""
-
-    @model_validator(mode="after")
-    def _consistent(self) -> LayoutSpec:
-        self.to_layout()  # its checks raise ValueError, which pydantic reports with the field
-        return self
-
-    @classmethod
-    def of(cls, layout: Layout) -> LayoutSpec:
-        return cls(**{name: getattr(layout, name) for name in cls.model_fields})
-
-    def to_layout(self) -> Layout:
-        return Layout(**self.model_dump())
-
-
-class FloorplanPart(_Model):
-    """Indoor floor plans: rooms, corridors and doors, no clutter
-    (``benchmark.dataset.floorplan``)."""
-
-    name: Literal["floorplan"]
-    """Part kind: floor plans."""
-    shape: tuple[int, int]
-    """Size of this part's maps (height, width), in cells."""
-    layout: LayoutSpec
-    """Room, corridor and door parameters."""
-    n_train: int = Field(ge=0)
-    """Training maps of this part."""
-    n_test: int = Field(ge=0)
-    """Test maps of this part."""
-    max_tries: int = Field(default=100, ge=1)
-    """Plans the generator may reject before it gives up on one map."""
-
-    @field_validator("shape")
-    @classmethod
-    def _shape_positive(cls, v: tuple[int, int]) -> tuple[int, int]:
-        return _check_shape(v)
-
-    def describe(self) -> str:
-        return f"floorplan {_size(self.shape)}"
-
-
-class FloorplanGenerator(FloorplanPart):
-    """A dataset of floor plans only, all of one shape."""
-
-    seed: int = Field(ge=0)
-    """Dataset seed: map streams and every failure schedule and policy seed derive from it."""
-
-    @property
-    def parts(self) -> tuple[MapPart, ...]:
-        fields = {name: getattr(self, name) for name in FloorplanPart.model_fields}
-        return (FloorplanPart(**fields),)
-
-
-MapPart = GeneratorSpec | ClutteredPart | FloorplanPart
-"""A run of maps drawn the same way; map ``i`` of a split falls in the parts in order."""
-
-
-class MixedGenerator(_Model):
-    """Maps of several kinds and sizes in one dataset, part after part (``large-v1``)."""
-
-    name: Literal["mixed"]
-    """Generator: several parts."""
-    seed: int = Field(ge=0)
-    """Dataset seed: map streams and every failure schedule and policy seed derive from it."""
-    parts: tuple[Annotated[ClutteredPart | FloorplanPart, Field(discriminator="name")], ...] = (
-        Field(min_length=1)
-    )
-    """The parts; a split's maps are the first part's, then the second's, and so on."""
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        """The one shape of every map; a :class:`DatasetError` if the parts differ."""
-        return _one_shape(p.shape for p in self.parts)
-
-    @property
-    def n_train(self) -> int:
-        return sum(p.n_train for p in self.parts)
-
-    @property
-    def n_test(self) -> int:
-        return sum(p.n_test for p in self.parts)
-
-    def describe(self) -> str:
-        return "mixed: " + "; ".join(
-            f"{p.describe()} ({p.n_train} train, {p.n_test} test)" for p in self.parts
-        )
-
-
-class ImportedMap(_Model):
-    """Where one imported map came from."""
-
-    source: str
-    """The file it was imported from, relative to the imported folder."""
-    source_sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
-    """sha256 of that file as it was read."""
-    shape: tuple[int, int]
-    """Size of the map (height, width), in cells."""
-    repaired: bool = False
-    """Whether ``--repair`` changed the map (start cells cleared, enclaves filled)."""
-
-    @field_validator("shape")
-    @classmethod
-    def _shape_positive(cls, v: tuple[int, int]) -> tuple[int, int]:
-        return _check_shape(v)
-
-
-class ImportedGenerator(_Model):
-    """Maps a user brought (``mre-bench dataset import``); they are their own source."""
-
-    name: Literal["imported"]
-    """Generator: maps imported from files."""
-    seed: int = Field(ge=0)
-    """Dataset seed: every failure schedule and policy seed derives from it."""
-    train: tuple[ImportedMap, ...]
-    """Training maps, by index."""
-    test: tuple[ImportedMap, ...]
-    """Test maps, by index."""
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        """The one shape of every map; a :class:`DatasetError` if the maps differ."""
-        return _one_shape(m.shape for m in (*self.train, *self.test))
-
-    @property
-    def n_train(self) -> int:
-        return len(self.train)
-
-    @property
-    def n_test(self) -> int:
-        return len(self.test)
-
-    def describe(self) -> str:
-        shapes = sorted({_size(m.shape) for m in (*self.train, *self.test)})
-        return f"imported maps, {', '.join(shapes)}"
-
-
-Generator = Annotated[
-    GeneratorSpec | FloorplanGenerator | MixedGenerator | ImportedGenerator,
-    Field(discriminator="name"),
-]
-"""Every generator a manifest can name, told apart by ``name``."""
-
-GENERATOR_TAGS = frozenset({"usar-cluttered", "floorplan", "mixed", "imported", "cluttered"})
-"""Names pydantic puts in an error's field path for a tagged union; dropped from messages."""
-
-
-def map_shape(
-    generator: GeneratorSpec | FloorplanGenerator | MixedGenerator | ImportedGenerator,
-    split: str,
-    index: int,
-) -> tuple[int, int]:
-    """Shape of map ``index`` of ``split``, as its generator defines it."""
-    if isinstance(generator, ImportedGenerator):
-        return (generator.train if split == "train" else generator.test)[index].shape
-    return part_of(generator, split, index)[0].shape
-
-
-def part_of(
-    generator: GeneratorSpec | FloorplanGenerator | MixedGenerator, split: str, index: int
-) -> tuple[MapPart, int]:
-    """The part map ``index`` of ``split`` belongs to, and its index within that part."""
-    for part in generator.parts:
-        n = part.n_train if split == "train" else part.n_test
-        if index < n:
-            return part, index
-        index -= n
-    raise DatasetError(f"no {split} map {index} in the generator's parts")
-
-
-class RulesSpec(_Model):
+class RulesSpec(StrictModel):
     """The protocol rules episodes of this dataset run under; mirrors :class:`Rules`."""
 
     n_robots: int = Field(ge=1)
@@ -351,7 +104,7 @@ class RulesSpec(_Model):
         return Rules(**self.model_dump())
 
 
-class ConditionSpec(_Model):
+class ConditionSpec(StrictModel):
     """One test condition; mirrors :class:`Condition`."""
 
     name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
@@ -376,7 +129,7 @@ class ConditionSpec(_Model):
         return Condition(self.name, p_comm=self.p_comm, p_scan=self.p_scan, p_act=self.p_act)
 
 
-class DatasetSpec(_Model):
+class DatasetSpec(StrictModel):
     """What defines a dataset: everything :func:`build_dataset` needs to produce its files."""
 
     id: str
@@ -438,7 +191,7 @@ class DatasetSpec(_Model):
         return DatasetSpec(**{name: getattr(self, name) for name in DatasetSpec.model_fields})
 
 
-class MapRecord(_Model):
+class MapRecord(StrictModel):
     """Metadata of one map file, recorded when the map was drawn."""
 
     split: Split

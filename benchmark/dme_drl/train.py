@@ -17,13 +17,14 @@ import json
 import os
 import shutil
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
+from benchmark.api.policy import Action
 from benchmark.dme_drl.config import TrainingConfig
 from benchmark.dme_drl.controller import Chooser, DMEController, n_extras
 from benchmark.dme_drl.features import HISTORY, DecisionInputs
@@ -52,6 +53,19 @@ class EpisodeLog:
 
 Progress = Callable[[int, int, EpisodeLog], None]
 """Called after each episode with (episodes done, episodes in all, that episode's log)."""
+
+
+@dataclass
+class _Tally:
+    """What one episode adds up as it is played, for its log row and the run's counters."""
+
+    team_reward: float = 0.0
+    distance: float = 0.0
+    decisions: int = 0
+    transitions: int = 0
+    updates: int = 0
+    actor_losses: list[float] = field(default_factory=list)
+    critic_losses: list[float] = field(default_factory=list)
 
 
 class _Team:
@@ -113,78 +127,92 @@ class Trainer:
         return int(child.generate_state(1, np.uint64)[0] >> 1)
 
     def play_episode(self) -> EpisodeLog:
-        c, env, n = self.config, self.env, self.n
+        env = self.env
         env.reset(seed=self.episode_seed(self.episode))
-        team = _Team(n, self.shape, c, lambda r, inputs: self.agent.explore(r, inputs, self.noise))
+        team = _Team(self.n, self.shape, self.config,
+                     lambda r, inputs: self.agent.explore(r, inputs, self.noise))  # fmt: skip
+        tally = _Tally()
+        learning = self.episode >= self.config.warmup_episodes
         pending: dict[str, Any] | None = None
-        team_reward = distance = 0.0
-        decisions = transitions = updates = 0
-        actor_losses: list[float] = []
-        critic_losses: list[float] = []
-        learning = self.episode >= c.warmup_episodes
         terminated = truncated = False
         while env.agents:
-            actions = {}
-            decided = np.zeros(n, dtype=bool)
-            for r, controller in enumerate(team.controllers):
-                actions[env.possible_agents[r]] = controller.act(env.observe_robot(r))
-                if controller.last_inputs is not None:
-                    decided[r] = True
-                    team.inputs[r] = controller.last_inputs
+            actions, decided = self._act(team)
             if decided.any():
-                decisions += int(decided.sum())
-                joint = team.joint()
-                if pending is not None:
-                    self._store(pending, joint, decided, done=False)
-                    transitions += 1
-                    due = (self.transitions + transitions) % c.update_every == 0
-                    if learning and due and self.buffer.size >= c.batch_size:
-                        losses = self.agent.update(
-                            self.buffer.sample(c.batch_size, self.replay_rng), self.noise
-                        )
-                        updates += 1
-                        critic_losses.append(losses.critic)
-                        if not np.isnan(losses.actor):
-                            actor_losses.append(losses.actor)
-                pending = {**joint, "action": team.directions(), "decided": decided,
-                           "reward": np.zeros(n, dtype=np.float32)}  # fmt: skip
+                pending = self._on_decisions(team, decided, pending, tally, learning)
             _, rewards, terms, truncs, _ = env.step(actions)
             step_rewards = np.array([rewards[a] for a in env.possible_agents], dtype=np.float32)
-            team_reward += float(step_rewards.sum())
-            distance += float(env.last_distance.sum())
+            tally.team_reward += float(step_rewards.sum())
+            tally.distance += float(env.last_distance.sum())
             if pending is not None:
                 pending["reward"] += step_rewards
             terminated = any(terms.values())
             truncated = any(truncs.values())
         if pending is not None:
             if terminated:
-                self._store(pending, team.joint(), np.zeros(n, dtype=bool), done=True)
+                self._store(pending, team.joint(), np.zeros(self.n, dtype=bool), done=True)
             else:  # out of time: bootstrap from what each robot would decide now
                 self._store(pending, *self._peek(team), done=False)
-            transitions += 1
-        world = env._require_world()
-        self.transitions += transitions
-        self.updates += updates
-        spec_key = env.key
+            tally.transitions += 1
+        self.transitions += tally.transitions
+        self.updates += tally.updates
+        row = self._log_row(tally, completed=terminated and not truncated)
+        self.episode += 1
+        return EpisodeLog(row)
+
+    def _act(self, team: _Team) -> tuple[dict[str, Action], np.ndarray]:
+        """Every robot's action this step, and which robots decided anew (their inputs kept)."""
+        actions = {}
+        decided = np.zeros(self.n, dtype=bool)
+        for r, controller in enumerate(team.controllers):
+            actions[self.env.possible_agents[r]] = controller.act(self.env.observe_robot(r))
+            if controller.last_inputs is not None:
+                decided[r] = True
+                team.inputs[r] = controller.last_inputs
+        return actions, decided
+
+    def _on_decisions(self, team: _Team, decided: np.ndarray, pending: dict[str, Any] | None,
+                      tally: _Tally, learning: bool) -> dict[str, Any]:  # fmt: skip
+        """Store the transition these decisions end, learn when an update is due, and return the
+        transition they begin (its reward summed over the steps until the next decision)."""
+        c = self.config
+        tally.decisions += int(decided.sum())
+        joint = team.joint()
+        if pending is not None:
+            self._store(pending, joint, decided, done=False)
+            tally.transitions += 1
+            due = (self.transitions + tally.transitions) % c.update_every == 0
+            if learning and due and self.buffer.size >= c.batch_size:
+                losses = self.agent.update(
+                    self.buffer.sample(c.batch_size, self.replay_rng), self.noise
+                )
+                tally.updates += 1
+                tally.critic_losses.append(losses.critic)
+                if not np.isnan(losses.actor):
+                    tally.actor_losses.append(losses.actor)
+        return {**joint, "action": team.directions(), "decided": decided,
+                "reward": np.zeros(self.n, dtype=np.float32)}  # fmt: skip
+
+    def _log_row(self, tally: _Tally, completed: bool) -> dict[str, Any]:
+        """The episode's row of ``log.csv``, once it has ended."""
+        world = self.env._require_world()
+        spec_key = self.env.key
         assert spec_key is not None
-        row = {
+        return {
             "episode": self.episode,
             "map": spec_key.map_index,
             "condition": self.env.ds.conditions[spec_key.condition].name,
             "start": self.env.ds.manifest.start_corners[spec_key.start],
             "steps": world.step,
-            "completed": int(terminated and not truncated),
+            "completed": int(completed),
             "coverage": round(world.coverage, 6),
-            "team_reward": round(team_reward, 6),
-            "distance": round(distance, 6),
-            "decisions": decisions,
-            "transitions": transitions,
-            "updates": updates,
-            "actor_loss": _mean(actor_losses),
-            "critic_loss": _mean(critic_losses),
+            "team_reward": round(tally.team_reward, 6),
+            "distance": round(tally.distance, 6),
+            "decisions": tally.decisions,
+            "transitions": tally.transitions,
+            "updates": tally.updates,
+            "actor_loss": _mean(tally.actor_losses),
+            "critic_loss": _mean(tally.critic_losses),
         }
-        self.episode += 1
-        return EpisodeLog(row)
 
     def _peek(self, team: _Team) -> tuple[dict[str, np.ndarray], np.ndarray]:
         decided = np.zeros(self.n, dtype=bool)
