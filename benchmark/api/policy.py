@@ -26,6 +26,7 @@ __all__ = [
     "PolicyFactory",
     "RobotContext",
     "check_action",
+    "describe",
     "encode_message",
 ]
 
@@ -110,14 +111,27 @@ class PolicyError(RuntimeError):
         self.robot, self.step, self.reason = robot, step, reason
 
 
+def describe(value: object, limit: int = 200) -> str:
+    """``repr`` of what a policy handed over, for an error message: never raises (a hostile
+    object may raise from its own ``__repr__``) and never runs long."""
+    try:
+        text = repr(value)
+    except BaseException:  # whatever its repr raises, the message must still be built
+        return f"<{type(value).__name__} whose repr raised>"
+    return text if len(text) <= limit else f"{text[: limit - 3]}..."
+
+
 def encode_message(message: Any, limit: int, robot: int, step: int) -> str | None:
     """Compact JSON of a message, or a :class:`PolicyError` if it is not JSON or is too long."""
     if message is None:
         return None
     try:
         text = json.dumps(message, separators=(",", ":"), sort_keys=True, allow_nan=False)
-    except (TypeError, ValueError) as exc:
-        raise PolicyError(robot, step, f"message is not JSON-serialisable: {exc}") from None
+    except RecursionError:
+        raise PolicyError(robot, step, "message is nested too deeply to encode") from None
+    except Exception as exc:  # anything a hostile __str__, key or default may raise
+        reason = f"message is not JSON-serialisable: {describe(exc)}"
+        raise PolicyError(robot, step, reason) from None
     size = len(text.encode())
     if size > limit:
         raise PolicyError(robot, step, f"message is {size} bytes, over the {limit}-byte limit")
@@ -131,7 +145,7 @@ def check_action(action: object, shape: tuple[int, int], robot: int, step: int) 
     if action.goal is None:
         move = action.move
         if isinstance(move, bool) or not isinstance(move, int | np.integer):
-            raise PolicyError(robot, step, f"move {move!r} is not an int")
+            raise PolicyError(robot, step, f"move {describe(move)} is not an int")
         if not 0 <= move < len(MOVES):
             raise PolicyError(robot, step, f"move {action.move!r} is not in 0..{len(MOVES) - 1}")
         return action
@@ -143,7 +157,7 @@ def check_action(action: object, shape: tuple[int, int], robot: int, step: int) 
         or len(goal) != 2
         or not all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in goal)
     ):
-        raise PolicyError(robot, step, f"goal {goal!r} is not a (row, col) pair of ints")
+        raise PolicyError(robot, step, f"goal {describe(goal)} is not a (row, col) pair of ints")
     if not (0 <= goal[0] < shape[0] and 0 <= goal[1] < shape[1]):
         raise PolicyError(robot, step, f"goal {goal} is outside the {shape[0]}x{shape[1]} map")
     return action

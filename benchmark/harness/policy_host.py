@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.api.policy import Action, Observation, RobotContext
+from benchmark.api.policy import Action, Observation, RobotContext, describe
 from benchmark.harness.submission import load_factory
 
 NUMBA_SEED = "/run/mre-numba"
@@ -55,15 +55,7 @@ def _encode(reply: dict[str, Any]) -> bytes:
     try:
         return json.dumps(reply, allow_nan=False).encode()
     except (TypeError, ValueError, RecursionError) as exc:
-        return json.dumps({"error": f"the answer is not JSON: {_describe(exc)}"}).encode()
-
-
-def _describe(exc: BaseException) -> str:
-    # A hostile exception may raise from its own repr; the type name always works.
-    try:
-        return repr(exc)[:2000]
-    except BaseException:
-        return f"{type(exc).__name__} (whose repr raised)"
+        return json.dumps({"error": f"the answer is not JSON: {describe(exc)}"}).encode()
 
 
 def _limit(limits: dict[str, int | None]) -> None:
@@ -89,7 +81,7 @@ def _serve_episode(conn: Connection, folder: str, entry_point: str, first: dict)
         policy = factory(RobotContext(**first, rng=rng))
         conn.send_bytes(b'{"ok":true}')
     except BaseException as exc:
-        conn.send_bytes(_encode({"error": f"factory raised {_describe(exc)}"}))
+        conn.send_bytes(_encode({"error": f"factory raised {describe(exc)}"}))
         return
     while True:
         request = conn.recv()
@@ -98,7 +90,7 @@ def _serve_episode(conn: Connection, folder: str, entry_point: str, first: dict)
         try:
             reply = _answer(policy, request[1])
         except BaseException as exc:
-            reply = {"error": f"act() raised {_describe(exc)}"}
+            reply = {"error": f"act() raised {describe(exc)}"}
         conn.send_bytes(_encode(reply))
 
 

@@ -17,6 +17,7 @@ from benchmark.api.policy import (
     PolicyFactory,
     RobotContext,
     check_action,
+    describe,
     encode_message,
 )
 from benchmark.api.protocol import Condition, Rules
@@ -127,10 +128,13 @@ class InProcessTeam:
         if self.timer is None:
             return call(arg)
         self.timer.arm()
+        deadline = self.timer.deadline
         try:
-            return call(arg)
+            answer = call(arg)
         finally:
             self.timer.disarm()
+        self.timer.refuse_late(deadline)
+        return answer
 
     def act(self, robot: int, obs: Observation) -> object:
         return self._acts[robot](obs)
@@ -138,11 +142,14 @@ class InProcessTeam:
     def _timed_act(self, robot: int, obs: Observation) -> object:
         timer = self.timer
         assert timer is not None
-        timer.deadline = monotonic() + timer.limit  # inlined arm(): this runs every decision
+        deadline = timer.deadline = monotonic() + timer.limit  # inlined arm(): runs every decision
         try:
-            return self._acts[robot](obs)
+            answer = self._acts[robot](obs)
         finally:
             timer.deadline = 0.0
+        if monotonic() > deadline:  # the policy swallowed the timeout and answered late
+            timer.refuse_late(deadline)
+        return answer
 
 
 def play(world: World, team: Team) -> str | None:
@@ -162,8 +169,8 @@ def play(world: World, team: Team) -> str | None:
                     raise
                 except DecisionTimeout as exc:
                     raise PolicyError(robot, step, str(exc)) from exc
-                except Exception as exc:
-                    raise PolicyError(robot, step, f"act() raised {exc!r}") from exc
+                except (Exception, SystemExit) as exc:  # a policy's exit ends its episode only
+                    raise PolicyError(robot, step, f"act() raised {describe(exc)}") from exc
                 action = check_action(raw, shape, robot, step)
                 actions.append(action)
                 messages.append(encode_message(action.message, limit, robot, step))
@@ -187,6 +194,6 @@ def run_episode(
     world = make_world(spec, record_maps)
     try:
         team = InProcessTeam(factory, spec, timer)
-    except Exception as exc:
-        return finish(world, f"policy factory raised {exc!r}", record_maps)
+    except (Exception, SystemExit) as exc:
+        return finish(world, f"policy factory raised {describe(exc)}", record_maps)
     return finish(world, play(world, team), record_maps)

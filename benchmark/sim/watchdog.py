@@ -47,6 +47,12 @@ class DecisionTimer:
             self._thread.join()
             signal.signal(_SIGNAL, self._previous)  # type: ignore[arg-type]
 
+    def refuse_late(self, deadline: float) -> None:
+        """An answer given after ``deadline`` counts as none: a policy that caught the timeout
+        and answered anyway is stopped all the same."""
+        if self.active and time.monotonic() > deadline:
+            raise DecisionTimeout(f"no answer within {self.limit:g} s (it came late: stopped)")
+
     def arm(self) -> None:
         self.deadline = time.monotonic() + self.limit
 
