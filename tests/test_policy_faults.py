@@ -26,7 +26,8 @@ FAULTS = {
         "Sly whose repr raised",
     ),
     "deep message": (
-        "deep = []\nfor _ in range(100_000):\n    deep = [deep]\nreturn Action(move=0, message=deep)",
+        "deep = []\nfor _ in range(100_000):\n    deep = [deep]\n"
+        "return Action(move=0, message=deep)",
         "message is nested too deeply to encode",
         "not JSON",
     ),

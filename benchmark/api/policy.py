@@ -130,8 +130,11 @@ def encode_message(message: Any, limit: int, robot: int, step: int) -> str | Non
     except RecursionError:
         raise PolicyError(robot, step, "message is nested too deeply to encode") from None
     except Exception as exc:  # anything a hostile __str__, key or default may raise
-        reason = f"message is not JSON-serialisable: {describe(exc)}"
-        raise PolicyError(robot, step, reason) from None
+        try:
+            detail = str(exc)
+        except BaseException:
+            detail = describe(exc)
+        raise PolicyError(robot, step, f"message is not JSON-serialisable: {detail}") from None
     size = len(text.encode())
     if size > limit:
         raise PolicyError(robot, step, f"message is {size} bytes, over the {limit}-byte limit")
