@@ -15,6 +15,7 @@ import tomllib
 import types
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
@@ -28,21 +29,28 @@ class SubmissionError(Exception):
     """A submission that cannot be used; the message names the file and the field."""
 
 
+MANIFEST_MAX_BYTES = 64 << 10
+"""The largest ``submission.toml`` read: the text fields' limits, with room to spare."""
+
+_Line = Annotated[str, Field(min_length=1, max_length=300)]
+
+
 class SubmissionManifest(BaseModel):
-    """The manifest a contributor writes, ``submission.toml``."""
+    """The manifest a contributor writes, ``submission.toml``. Text has size limits, since the
+    leaderboard shows it (``submissions/README.md`` lists them)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     name: str = Field(pattern=r"^[a-z0-9][a-z0-9_\-]{0,63}$")
     """Short identifier: lowercase letters, digits, ``_`` and ``-``."""
-    version: str = Field(min_length=1)
+    version: str = Field(min_length=1, max_length=64)
     """The method's own version, bumped when its code or weights change."""
-    authors: list[str] = Field(min_length=1)
-    description: str = Field(min_length=1)
+    authors: list[_Line] = Field(min_length=1, max_length=50)
+    description: str = Field(min_length=1, max_length=4000)
     """One paragraph: what the method does."""
-    paper: str | None = None
+    paper: str | None = Field(default=None, max_length=1000)
     """Citation or link of the paper the method comes from."""
-    code: str | None = None
+    code: str | None = Field(default=None, max_length=300)
     """Link to the method's own code, if any."""
     entry_point: str = Field(
         pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z_]\w*$"
@@ -55,7 +63,7 @@ class SubmissionManifest(BaseModel):
     for a method with weights per track, a table from each dataset it runs on to the split its
     weights for that dataset learned from (``"large-v1" = "floorplan-v1/train"``). With a table,
     it runs on those datasets only."""
-    files: dict[str, str] = Field(default_factory=dict)
+    files: dict[str, str] = Field(default_factory=dict, max_length=200)
     """Extra files it needs (weights), relative path -> sha256."""
 
     @field_validator("trained_on")
@@ -106,6 +114,11 @@ def read_manifest(folder: Path) -> SubmissionManifest:
         raise SubmissionError(f"{folder}: not a folder")
     if not path.is_file():
         raise SubmissionError(f"{path}: missing; a submission folder holds a {MANIFEST_NAME}")
+    size = path.stat().st_size
+    if size > MANIFEST_MAX_BYTES:
+        raise SubmissionError(
+            f"{path}: {size} bytes, over the {MANIFEST_MAX_BYTES}-byte limit of a manifest"
+        )
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
