@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +39,25 @@ from benchmark.sim.schedule import EpisodeKey
 
 ENV_ROOT = "MRE_BENCH_DATASETS"
 """Environment variable naming another folder of datasets."""
+ENV_EXTRA = "MRE_BENCH_EXTRA_DATASETS"
+"""Environment variable naming more folders of datasets (``os.pathsep``-separated), searched by
+id after :func:`datasets_root`: a held-out set lives outside the repository (docs/heldout.md)."""
+HELDOUT_ID = re.compile(r"^(?P<track>[a-z0-9][a-z0-9-]*-v[0-9]+)-heldout-v[0-9]+$")
+"""Id of a held-out round of a track: ``<track>-heldout-v<round>``."""
+
+
+def track_of(dataset_id: str) -> str:
+    """The track a dataset belongs to: a held-out round's track, else the dataset itself. A
+    policy sees this id (``RobotContext.dataset``), so a trained method takes its track's weights
+    and cannot tell a held-out map from the track's own by its name."""
+    m = HELDOUT_ID.match(dataset_id)
+    return dataset_id if m is None else m.group("track")
+
+
+def extra_roots() -> list[Path]:
+    """The folders ``$MRE_BENCH_EXTRA_DATASETS`` names, in order."""
+    env = os.environ.get(ENV_EXTRA, "")
+    return [Path(p).expanduser().resolve() for p in env.split(os.pathsep) if p]
 
 
 def datasets_root() -> Path:
@@ -61,21 +81,26 @@ def load_dataset(
 ) -> Dataset:
     """Load a dataset by id (a folder under ``root``) or by the path of its folder.
 
-    A :class:`Path` is a folder (or its manifest); a string is an id first, then a folder. An
-    unknown id is an :class:`UnknownDatasetError` (a :class:`DatasetError`) that lists the
-    available ones. With ``verify``, runs :meth:`Dataset.verify` before returning.
+    A :class:`Path` is a folder (or its manifest); a string is an id first (under ``root``, or
+    by default :func:`datasets_root` then :func:`extra_roots`), then a folder. An unknown id is
+    an :class:`UnknownDatasetError` (a :class:`DatasetError`) that lists the available ones.
+    With ``verify``, runs :meth:`Dataset.verify` before returning.
     """
+    extra = extra_roots() if root is None else []
     root = datasets_root() if root is None else root
+    found = [r for r in (root, *extra) if isinstance(name_or_path, str)
+             and name_or_path in list_datasets(r)]  # fmt: skip
     if isinstance(name_or_path, Path):
         folder, name = name_or_path, None
-    elif name_or_path in list_datasets(root):
-        folder, name = root / name_or_path, name_or_path
+    elif found:
+        folder, name = found[0] / name_or_path, name_or_path
     elif Path(name_or_path).is_dir():
         folder, name = Path(name_or_path), None
     else:
-        available = ", ".join(list_datasets(root)) or "none"
+        available = ", ".join(n for r in (root, *extra) for n in list_datasets(r)) or "none"
+        where = ", ".join(str(r) for r in (root, *extra))
         raise UnknownDatasetError(
-            f"unknown dataset {str(name_or_path)!r} in {root}; available: {available}"
+            f"unknown dataset {str(name_or_path)!r} in {where}; available: {available}"
         )
     if folder.name == MANIFEST_NAME and folder.is_file():
         folder = folder.parent
@@ -228,7 +253,7 @@ class Dataset:
             sight=sight.copy(),
             schedule_digest=self.schedule_digest(key) if frozen else None,
             label=self.schedule_id(key) if frozen else f"{key} (fresh schedule)",
-            dataset=self.manifest.id,
+            dataset=track_of(self.manifest.id),
         )
 
     # -------------------------------------------------------------------------------- verify

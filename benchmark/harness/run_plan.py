@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmark.dataset import Dataset, DatasetError, load_dataset
+from benchmark.dataset.store import track_of
 from benchmark.harness.records import RunOptions
 from benchmark.harness.submission import MANIFEST_NAME, Submission, load_submission
 from benchmark.sim.episode import ScheduleDriftError
@@ -60,7 +61,8 @@ def plan_run(folder: Path, options: RunOptions) -> tuple[Submission, Dataset, li
     """The submission, the dataset and the selected episodes, each checked before the run
     writes anything."""
     sub = load_submission(folder)
-    sub.manifest.check_dataset(options.dataset, folder / MANIFEST_NAME)
+    # A held-out round of a track takes the track's weights.
+    sub.manifest.check_dataset(track_of(options.dataset), folder / MANIFEST_NAME)
     ds = load_dataset(options.dataset)
     ds.verify_files()  # a tampered dataset is refused before any episode runs
     keys = select_keys(ds, options)

@@ -33,6 +33,7 @@ from pathlib import Path
 from benchmark.dataset import Dataset
 from benchmark.harness.records import RecordError
 from benchmark.leaderboard.figures import dataset_figures, method_figures
+from benchmark.leaderboard.heldout_view import heldout_views
 from benchmark.leaderboard.pages import (
     DatasetView,
     EntryView,
@@ -45,6 +46,7 @@ from benchmark.leaderboard.plots import conditions_of
 from benchmark.leaderboard.replays import GifJob, draw_gif, entry_replays, replay_choices
 from benchmark.leaderboard.tables import COLUMNS, ranking_table
 from benchmark.leaderboard.text import INDEX, PLOTS, REPLAYS, method_page, slug, sorted_page
+from benchmark.scoring.heldout import HeldoutComparison
 from benchmark.scoring.scores import Entry, Ranking, Scores, read_scores
 
 __all__ = [
@@ -63,6 +65,8 @@ __all__ = [
     "sorted_page",
 ]  # some from the modules the build is made of, imported from here as before
 
+HELDOUT_FILE = "heldout.json"
+"""The held-out comparison, in a site built with one."""
 SITE_MARKER = ".mre-bench-leaderboard"
 """A file in every built site: a folder holding it may be replaced by the next build."""
 
@@ -94,20 +98,23 @@ def build(
     isolated: bool = True,
     workers: int = 0,
     progress: Progress | None = None,
+    heldout: HeldoutComparison | None = None,
 ) -> Path:
     """Build the site into ``out_dir`` (replaced whole); returns the path of ``index.html``.
 
     ``records_root`` is the folder the scores were made from: each entry's run record is
     ``records_root / entry.record``, read for its replays. ``isolated`` replays submitted code in
     processes of its own (in this process otherwise: trusted code only). ``workers`` draw the
-    replays (0: one per core).
+    replays (0: one per core). ``heldout`` adds each track's held-out results beside its public
+    ones (:func:`benchmark.scoring.heldout.compare`) and writes them to ``heldout.json``.
     """
     try:
         scores = read_scores(scores_path)
     except RecordError as exc:
         raise LeaderboardError(str(exc)) from None
     return build_from_scores(scores, out_dir, records_root, replays_per_method,
-                             isolated=isolated, workers=workers, progress=progress)  # fmt: skip
+                             isolated=isolated, workers=workers, progress=progress,
+                             heldout=heldout)  # fmt: skip
 
 
 def build_from_scores(
@@ -119,6 +126,7 @@ def build_from_scores(
     isolated: bool = True,
     workers: int = 0,
     progress: Progress | None = None,
+    heldout: HeldoutComparison | None = None,
 ) -> Path:
     """:func:`build` from a :class:`Scores` object already in memory."""
     _check_out_dir(out_dir)
@@ -126,7 +134,8 @@ def build_from_scores(
     if work.exists():
         shutil.rmtree(work)
     try:
-        _write_site(scores, work, records_root, replays_per_method, isolated, workers, progress)
+        _write_site(scores, work, records_root, replays_per_method, isolated, workers, progress,
+                    heldout)  # fmt: skip
     except BaseException:
         shutil.rmtree(work, ignore_errors=True)
         raise
@@ -138,7 +147,7 @@ def build_from_scores(
 
 def _write_site(
     scores: Scores, work: Path, records_root: Path, replays_per_method: int, isolated: bool,
-    workers: int, progress: Progress | None,
+    workers: int, progress: Progress | None, heldout: HeldoutComparison | None = None,
 ) -> None:  # fmt: skip
     """Every file of the site, into the fresh folder ``work``."""
     (work / PLOTS).mkdir(parents=True)
@@ -149,6 +158,10 @@ def _write_site(
     # Figures, datasets first, then each method's own.
     datasets = [site.dataset_view(dataset, work, step) for dataset in site.datasets]
     methods, gifs = site.method_views(work, records_root, isolated, step)
+    for view in datasets:
+        view.heldout = heldout_views(heldout, view.id, site.swatches, set(methods))
+    if heldout is not None:
+        (work / HELDOUT_FILE).write_text(heldout.model_dump_json(indent=1) + "\n", "utf-8")
     step.total = step.done + len(gifs)
     draw_gifs(gifs, workers, step)
     write_pages(work, scores, datasets, methods, site.swatches)

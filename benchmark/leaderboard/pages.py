@@ -15,6 +15,7 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 from benchmark import PACKAGE_ROOT
 from benchmark.leaderboard import markdown
 from benchmark.leaderboard.figures import FigureView
+from benchmark.leaderboard.heldout_view import HeldoutView
 from benchmark.leaderboard.plot_style import MethodStyle
 from benchmark.leaderboard.replays import ReplayView
 from benchmark.leaderboard.tables import COLUMNS, Table
@@ -44,6 +45,8 @@ class DatasetView:
     tables: list[Table]
     figures: list[FigureView]
     entries: list[Entry]
+    heldout: list[HeldoutView] = field(default_factory=list)
+    """Held-out results beside the public ones (none: the page is as without held-out sets)."""
 
 
 @dataclass

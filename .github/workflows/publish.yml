@@ -1,0 +1,117 @@
+# Publishes the leaderboard on every push to main: the committed records scored, every method run
+# on the current held-out round of each track (maps drawn here from the maintainers' secret seed),
+# those records scored too, and the site built with both and deployed to GitHub Pages.
+#
+# The secret MRE_HELDOUT_SEED (Settings > Secrets and variables > Actions) is the current round's
+# seed (docs/heldout.md). It reaches only the steps that build the held-out maps, through the
+# environment, and no command prints it (GitHub masks it in logs as well). The held-out maps and
+# records stay in $RUNNER_TEMP and are never uploaded: the Pages artifact is the site alone, which
+# shows the held-out scores, never a held-out map or replay.
+#
+# Runner setting: contributed methods run with each robot's policy in a bubblewrap sandbox, which
+# needs unprivileged user namespaces (see submissions.yml for the same step).
+name: publish
+
+on:
+  push:
+    branches: [main]
+
+permissions:
+  contents: read
+
+concurrency:
+  group: publish
+  cancel-in-progress: false
+
+jobs:
+  build:
+    runs-on: ubuntu-latest
+    timeout-minutes: 120
+    env:
+      TRACKS: usar-v1
+    steps:
+      - uses: actions/checkout@v4
+        with:
+          persist-credentials: false
+
+      - name: Name the folders outside the checkout (held-out maps and records, the site)
+        run: |
+          echo "HELDOUT=$RUNNER_TEMP/heldout" >> "$GITHUB_ENV"
+          echo "HELDOUT_RECORDS=$RUNNER_TEMP/heldout-records" >> "$GITHUB_ENV"
+
+      - name: Install bubblewrap and allow its user namespaces
+        run: |
+          sudo apt-get update
+          sudo apt-get install -y bubblewrap
+          if sysctl -n kernel.apparmor_restrict_unprivileged_userns >/dev/null 2>&1; then
+            sudo sysctl -w kernel.apparmor_restrict_unprivileged_userns=0
+          fi
+          bwrap --ro-bind / / true
+
+      - name: Set up Python 3.11
+        uses: actions/setup-python@v5
+        with:
+          python-version: "3.11"
+
+      - name: Install (as .ci/run does)
+        run: |
+          python -m pip install --quiet --upgrade pip
+          python -m pip install --quiet torch==2.13.0
+          python -m pip install --quiet -e '.[dev]'
+
+      - name: Score the committed records
+        run: mre-bench score submissions/
+
+      - name: Reproduce every revealed held-out round
+        run: mre-bench heldout verify
+
+      - name: Build the current held-out round of each track from the secret seed
+        env:
+          MRE_HELDOUT_SEED: ${{ secrets.MRE_HELDOUT_SEED }}
+        run: |
+          for track in $TRACKS; do
+            mre-bench heldout build --track "$track" --out "$HELDOUT"
+          done
+
+      - name: Run every method on the held-out maps (contributed ones sandboxed)
+        run: |
+          for track in $TRACKS; do
+            mre-bench heldout run --track "$track" --datasets "$HELDOUT" \
+              --records "$HELDOUT_RECORDS" --workers "$(nproc)"
+          done
+
+      - name: Score the held-out records
+        run: |
+          mre-bench heldout score "$HELDOUT_RECORDS" --datasets "$HELDOUT" \
+            --out "$RUNNER_TEMP/heldout-scores.json"
+
+      - name: Build the site, held-out results beside the public ones
+        run: mre-bench heldout site "$RUNNER_TEMP/heldout-scores.json" --out "$RUNNER_TEMP/site"
+
+      - name: Check that the site holds neither the seed nor a held-out manifest
+        env:
+          MRE_HELDOUT_SEED: ${{ secrets.MRE_HELDOUT_SEED }}
+        run: |
+          if grep -rqsF -- "$MRE_HELDOUT_SEED" "$RUNNER_TEMP/site"; then
+            echo "the site contains the held-out seed; not publishing" >&2; exit 1
+          fi
+          if find "$RUNNER_TEMP/site" -name manifest.json | grep -q .; then
+            echo "the site contains a dataset manifest; not publishing" >&2; exit 1
+          fi
+
+      - uses: actions/upload-pages-artifact@v3
+        with:
+          path: ${{ runner.temp }}/site
+
+  deploy:
+    needs: build
+    runs-on: ubuntu-latest
+    permissions:
+      pages: write
+      id-token: write
+    environment:
+      name: github-pages
+      url: ${{ steps.deployment.outputs.page_url }}
+    steps:
+      - id: deployment
+        uses: actions/deploy-pages@v4

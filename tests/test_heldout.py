@@ -1,0 +1,275 @@
+"""Held-out rounds: built from a secret seed outside the repository, run, scored, shown beside the
+public results with a flag, and reproduced from a revealed seed."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from benchmark import PACKAGE_ROOT
+from benchmark.cli.heldout import app
+from benchmark.dataset import (
+    SPECS,
+    USAR_V1,
+    DatasetSpec,
+    GeneratorSpec,
+    build_dataset,
+    load_dataset,
+)
+from benchmark.dataset.heldout import SEED_ENV, HeldoutError, build_heldout, secret_seed
+from benchmark.dataset.heldout_rounds import ROUNDS_FILE, check_revealed, read_rounds
+from benchmark.dataset.store import ENV_EXTRA, ENV_ROOT, UnknownDatasetError
+from benchmark.harness.heldout_run import is_bundled
+from benchmark.harness.records import read_provenance
+from benchmark.harness.runner import default_options, run_submission
+from benchmark.leaderboard import build_from_scores
+from benchmark.scoring.heldout import HeldoutComparison, compare, unpaired_difference
+from benchmark.scoring.scores import Entry, Scores, read_scores, score, write_scores
+
+runner = CliRunner()
+SEED = "7355608123456789012"
+"""The test's secret: a seed of the accepted size that no real round uses."""
+BASELINES = ("nearest_frontier", "random_walk")
+TINY_SPEC = DatasetSpec(
+    id="tiny-v1",
+    version=1,
+    protocol=USAR_V1.protocol,
+    generator=GeneratorSpec(
+        name="usar-cluttered", seed=3, shape=(6, 9), density_range=(0.1, 0.2), n_train=1, n_test=2
+    ),
+    rules=USAR_V1.rules,
+    conditions=USAR_V1.conditions[:1],
+    start_corners=USAR_V1.start_corners,
+    replicates=1,
+)
+"""A track of 8 test episodes (2 maps, 1 condition, 4 starts, 1 replicate)."""
+
+
+def invoke(*args: str | Path):
+    return runner.invoke(app, [str(a) for a in args])
+
+
+@pytest.fixture
+def env(monkeypatch: pytest.MonkeyPatch) -> pytest.MonkeyPatch:
+    """The secret set; the extra dataset roots restored after the test (commands extend them)."""
+    monkeypatch.setenv(SEED_ENV, SEED)
+    monkeypatch.setenv(ENV_EXTRA, "")
+    return monkeypatch
+
+
+# ------------------------------------------------------------------------------- the secret
+
+
+def test_a_missing_or_weak_seed_is_a_clear_error(env: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    with pytest.raises(HeldoutError, match=f"^{SEED_ENV} is not set"):
+        secret_seed({})
+    with pytest.raises(HeldoutError, match="not a decimal integer"):
+        secret_seed({SEED_ENV: "0x1f"})
+    with pytest.raises(HeldoutError, match="too few bits") as weak:
+        secret_seed({SEED_ENV: "12345"})
+    assert "12345" not in str(weak.value)  # no message shows the value
+    env.delenv(SEED_ENV)
+    rounds = tmp_path / "heldout.toml"
+    rounds.write_text(ROUNDS_FILE.read_text())
+    result = invoke("build", "--out", tmp_path / "ho", "--rounds", rounds)
+    assert result.exit_code == 2 and f"{SEED_ENV} is not set" in result.output, result.output
+    assert not (tmp_path / "ho").exists()
+
+
+def test_the_heldout_set_is_the_test_protocol_on_new_maps(
+    env: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    public = load_dataset("usar-v1")
+    ds = build_heldout("usar-v1", 1, secret_seed(), tmp_path)
+    assert ds.id == "usar-v1-heldout-v1" and ds.root == tmp_path / ds.id
+    assert ds.split_size("train") == 0 and ds.split_size("test") == public.split_size("test")
+    for field in ("rules", "conditions", "start_corners", "replicates", "protocol"):
+        assert getattr(ds.manifest, field) == getattr(public.manifest, field), field
+    assert ds.n_episodes() == public.n_episodes() == 480
+    assert all(
+        (ds.map("test", i) != public.map("test", i)).any() for i in range(ds.split_size("test"))
+    )
+    key = ds.episode_keys()[0]
+    assert ds.episode(key).dataset == "usar-v1"  # a policy sees the track, not the round
+    assert ds.episode(key).schedule_seed != public.episode(key).schedule_seed
+    # Found by id once its folder is named, and only then.
+    with pytest.raises(UnknownDatasetError, match="usar-v1-heldout-v1"):
+        load_dataset("usar-v1-heldout-v1")
+    env.setenv(ENV_EXTRA, str(tmp_path))
+    assert load_dataset("usar-v1-heldout-v1").root == ds.root
+    with pytest.raises(HeldoutError, match="inside the repository"):
+        build_heldout("usar-v1", 1, secret_seed(), PACKAGE_ROOT / "datasets")
+
+
+# ------------------------------------------------------------------------- start and reveal
+
+
+def test_a_revealed_seed_rebuilds_the_rounds_manifest(
+    env: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    rounds = tmp_path / "heldout.toml"
+    rounds.write_text(ROUNDS_FILE.read_text())  # round 1 of usar-v1 declared, not started
+    assert invoke("start", "--track", "usar-v1", "--rounds", rounds).exit_code == 0
+    listed = read_rounds(rounds).find("usar-v1-heldout-v1")
+    assert listed.manifest_sha256 is not None and listed.seed is None
+    assert SEED not in rounds.read_text()
+    built = invoke("build", "--out", tmp_path / "ho", "--rounds", rounds)
+    assert built.exit_code == 0 and listed.manifest_sha256 in built.output, built.output
+    assert SEED not in built.output
+    # Another seed is not this round's: refused, naming the field.
+    wrong = invoke("reveal", "--round", listed.id, "--seed", "9" * 19, "--rounds", rounds)
+    assert wrong.exit_code == 2 and "not this round's seed" in wrong.output, wrong.output
+    assert read_rounds(rounds).find(listed.id).seed is None
+    assert invoke("reveal", "--round", listed.id, "--rounds", rounds).exit_code == 0
+    revealed = read_rounds(rounds).find(listed.id)
+    assert revealed.seed == SEED and revealed.manifest_sha256 == listed.manifest_sha256
+    # Anyone reproduces it now, with no secret.
+    env.delenv(SEED_ENV)
+    assert check_revealed(revealed, where=rounds) == listed.manifest_sha256
+    again = invoke("build", "--round", listed.id, "--out", tmp_path / "again", "--rounds", rounds)
+    assert again.exit_code == 0 and listed.manifest_sha256 in again.output, again.output
+    assert invoke("verify", "--rounds", rounds).exit_code == 0
+    forged = rounds.read_text().replace(SEED, "1" + SEED)
+    rounds.write_text(forged)
+    assert "not this round's seed" in invoke("verify", "--rounds", rounds).output
+
+
+def test_the_committed_rounds_parse_and_every_revealed_seed_reproduces() -> None:
+    rounds = read_rounds(ROUNDS_FILE)
+    assert rounds.round, f"{ROUNDS_FILE}: no round"
+    assert {r.track for r in rounds.round} <= set(SPECS)
+    for r in rounds.round:
+        if r.seed is not None:
+            check_revealed(r)
+
+
+# -------------------------------------------------------------------------------- end to end
+
+
+def _tiny_track(env: pytest.MonkeyPatch, tmp_path: Path) -> Path:
+    """A frozen track of 8 test episodes, and both baselines' public records on it."""
+    root = tmp_path / "datasets"
+    build_dataset(TINY_SPEC, root / TINY_SPEC.id)
+    env.setenv(ENV_ROOT, str(root))
+    public = tmp_path / "public"
+    options = default_options(load_dataset(TINY_SPEC.id))
+    for name in BASELINES:
+        out = public / name / "runs" / f"{TINY_SPEC.id}-test"
+        run_submission(PACKAGE_ROOT / "baselines" / name, options, out)
+    return public
+
+
+def test_heldout_end_to_end(env: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    public_records = _tiny_track(env, tmp_path)
+    rounds, ho, records = tmp_path / "heldout.toml", tmp_path / "ho", tmp_path / "ho-records"
+    assert invoke("start", "--track", TINY_SPEC.id, "--rounds", rounds).exit_code == 0
+    assert invoke("build", "--track", TINY_SPEC.id, "--out", ho, "--rounds", rounds).exit_code == 0
+    baselines = [PACKAGE_ROOT / "baselines" / name for name in BASELINES]
+    ran = invoke("run", *baselines, "--datasets", ho, "--records", records,
+                 "--track", TINY_SPEC.id, "--rounds", rounds)  # fmt: skip
+    assert ran.exit_code == 0, ran.output
+    scored = invoke("score", records, "--datasets", ho, "--out", tmp_path / "ho.json")
+    assert scored.exit_code == 0, scored.output
+    for name in BASELINES:  # bundled baselines may run in process; contributed ones never
+        provenance = read_provenance(records / name / "runs" / "tiny-v1-heldout-v1-test")
+        assert provenance.options.isolated is False
+    assert is_bundled(baselines[0]) and not is_bundled(tmp_path / "nearest_frontier")
+    heldout = read_scores(tmp_path / "ho.json")
+    assert sorted(e.name for e in heldout.entries) == sorted(BASELINES)
+    assert {e.dataset for e in heldout.entries} == {"tiny-v1-heldout-v1"}
+    write_scores(score(public_records), tmp_path / "public.json")
+    site = tmp_path / "site"
+    built = invoke("site", tmp_path / "ho.json", "--scores", tmp_path / "public.json",
+                   "--records", public_records, "--out", site, "--rounds", rounds,
+                   "--replays", "0")  # fmt: skip
+    assert built.exit_code == 0, built.output
+    index = (site / "index.html").read_text()
+    assert 'id="heldout-tiny-v1-heldout-v1"' in index
+    section = index.split('<section class="heldout"')[1].split("</section>")[0]
+    for name in BASELINES:
+        assert f'<tr data-method="{name}"' in section
+    shown = HeldoutComparison.model_validate_json((site / "heldout.json").read_bytes())
+    assert [len(t.rows) for t in shown.tracks] == [2] and not shown.refused
+    # A held-out record of a round whose listed digest it does not have is not shown.
+    text = rounds.read_text()
+    digest = read_rounds(rounds).round[0].manifest_sha256
+    assert digest is not None
+    rounds.write_text(text.replace(digest, "0" * 64))
+    refused = compare(read_scores(tmp_path / "public.json"), heldout, read_rounds(rounds))
+    assert not refused.tracks and len(refused.refused) == 2
+    assert "is not round 'tiny-v1-heldout-v1''s" in refused.refused[0].reasons[0]
+
+
+# -------------------------------------------------------------------- the flag and the site
+
+
+def _usar(scores: Scores) -> Scores:
+    """The committed scores cut to two usar-v1 entries (a site of them builds in seconds)."""
+    keep = {(n, "usar-v1") for n in BASELINES}
+    entries = [e for e in scores.entries if (e.name, e.dataset) in keep]
+    rankings = [
+        r.model_copy(update={"rows": [row for row in r.rows if row.name in BASELINES]})
+        for r in scores.rankings
+        if r.dataset == "usar-v1"
+    ]
+    return scores.model_copy(update={"entries": entries, "rankings": rankings, "refused": []})
+
+
+def _as_heldout(entry: Entry, extra_steps: float) -> Entry:
+    """``entry`` as if run on held-out round 1, every map ``extra_steps`` slower."""
+    conditions = []
+    for c in entry.conditions:
+        steps = c.metrics["steps"]
+        shifted = steps.model_copy(update={"per_map": [v + extra_steps for v in steps.per_map]})
+        conditions.append(c.model_copy(update={"metrics": {**c.metrics, "steps": shifted}}))
+    return entry.model_copy(update={"dataset": "usar-v1-heldout-v1", "conditions": conditions})
+
+
+def test_a_method_much_better_on_public_maps_is_flagged(tmp_path: Path) -> None:
+    public = _usar(read_scores(PACKAGE_ROOT / "leaderboard" / "scores.json"))
+    memoriser, honest = (next(e for e in public.entries if e.name == n) for n in BASELINES)
+    heldout = public.model_copy(update={
+        "entries": [_as_heldout(memoriser, 60.0), _as_heldout(honest, 0.0)], "rankings": [],
+    })  # fmt: skip
+    comparison = compare(public, heldout)
+    rows = {r.name: r for t in comparison.tracks for r in t.rows}
+    assert rows[memoriser.name].flagged and rows[memoriser.name].difference.low > 0
+    assert not rows[honest.name].flagged and rows[honest.name].difference.mean == 0
+    # Another code digest is another method: not compared.
+    other = _as_heldout(honest, 0.0).model_copy(update={"code_sha256": "f" * 64})
+    mixed = compare(public, heldout.model_copy(update={"entries": [other]}))
+    assert not mixed.tracks and "not the same method" in mixed.refused[0].reasons[0]
+
+    flagged = build_from_scores(public, tmp_path / "flagged", tmp_path, 0, heldout=comparison)
+    section = flagged.read_text().split('<section class="heldout"')[1].split("</section>")[0]
+    assert f'<tr data-method="{memoriser.name}" class="flagged">' in section
+    assert f'<tr data-method="{honest.name}">' in section
+    assert f'<span class="tag warn">flagged</span> {memoriser.name}:' in section
+
+
+def test_a_site_without_heldout_results_is_unchanged(tmp_path: Path) -> None:
+    public = _usar(read_scores(PACKAGE_ROOT / "leaderboard" / "scores.json"))
+    plain = build_from_scores(public, tmp_path / "plain", tmp_path, 0).parent
+    empty = HeldoutComparison(tracks=[], refused=[])
+    with_none = build_from_scores(public, tmp_path / "none", tmp_path, 0, heldout=empty).parent
+    files = sorted(p.relative_to(plain) for p in plain.rglob("*") if p.is_file())
+    assert files == sorted(
+        p.relative_to(with_none) for p in with_none.rglob("*")
+        if p.is_file() and p.name != "heldout.json"
+    )  # fmt: skip
+    for rel in files:
+        assert (plain / rel).read_bytes() == (with_none / rel).read_bytes(), rel
+    assert "heldout" not in (plain / "index.html").read_text()
+    assert json.loads((with_none / "heldout.json").read_text())["tracks"] == []
+
+
+def test_the_unpaired_interval_is_seeded_and_unpaired() -> None:
+    import numpy as np
+
+    a, b = np.array([10.0, 12, 11, 13]), np.array([10.0, 11, 12])  # different numbers of maps
+    first = unpaired_difference(a, b, np.random.default_rng(1))
+    assert first == unpaired_difference(a, b, np.random.default_rng(1))
+    assert first.low < first.mean < first.high and first.mean == pytest.approx(11.5 - 11.0)
