@@ -111,7 +111,7 @@ class PolicyError(RuntimeError):
         self.robot, self.step, self.reason = robot, step, reason
 
 
-def describe(value: object, limit: int = 200) -> str:
+def describe(value: object, limit: int = 2000) -> str:
     """``repr`` of what a policy handed over, for an error message: never raises (a hostile
     object may raise from its own ``__repr__``) and never runs long."""
     try:

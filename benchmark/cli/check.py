@@ -6,17 +6,15 @@ Registered in :mod:`benchmark.cli.app` as ``app.command(name="check")(check_comm
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
-from benchmark.dataset import DatasetError
-from benchmark.harness.conformance import ITEMS, CheckReport, check_submission
+from benchmark.cli.console import err, stdout
 
-_out = Console()
-_err = Console(stderr=True)
+if TYPE_CHECKING:
+    from benchmark.harness.conformance import CheckReport
 
 
 def check_command(
@@ -31,25 +29,30 @@ def check_command(
 ) -> None:
     """Check a submission before opening a pull request: manifest, files, entry point, a short
     episode, the same episode isolated, and determinism."""
+    from benchmark.dataset import DatasetError
+    from benchmark.harness.conformance import check_submission
+
     if not path.is_dir():
-        _err.print(f"[bold red]error:[/] {path}: not a folder", highlight=False)
+        err.print(f"[bold red]error:[/] {path}: not a folder", highlight=False)
         raise typer.Exit(2)
     try:
         report = check_submission(path, dataset)
     except DatasetError as exc:
-        _err.print(f"[bold red]error:[/] {exc}", highlight=False)
+        err.print(f"[bold red]error:[/] {exc}", highlight=False)
         raise typer.Exit(2) from None
-    _out.print(report_table(report))
+    stdout.print(report_table(report))
     if report.ok:
-        _out.print(f"[bold green]{path} passes every check[/]", highlight=False)
+        stdout.print(f"[bold green]{path} passes every check[/]", highlight=False)
         return
     failed = report.failures[0].name if report.failures else "?"
-    _err.print(f"[bold red]{path} fails the check[/] (first failure: {failed})", highlight=False)
+    err.print(f"[bold red]{path} fails the check[/] (first failure: {failed})", highlight=False)
     raise typer.Exit(1)
 
 
 def report_table(report: CheckReport) -> Table:
     """One row per item, ✓ or ✗ and its detail; items the check never reached are marked."""
+    from benchmark.harness.conformance import ITEMS
+
     table = Table(title=f"mre-bench check {report.folder}")
     table.add_column("", width=1)
     table.add_column("check", no_wrap=True)

@@ -2,17 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 
 from benchmark import PACKAGE_ROOT
+from benchmark.cli.console import err, stdout
 
 app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False)
-err = Console(stderr=True)
-stdout = Console()
 
 
 @app.callback()
@@ -50,25 +50,14 @@ def build(
     ] = 0,
 ) -> None:
     """Build index.html, one page per method, protocol.html, figures and replays."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
     from benchmark.leaderboard import LeaderboardError
     from benchmark.leaderboard import build as build_site
 
     scores_path = scores or PACKAGE_ROOT / "leaderboard" / "scores.json"
     records_root = records or PACKAGE_ROOT / "submissions"
     out_dir = out or PACKAGE_ROOT / "leaderboard" / "site"
-    bar = Progress(
-        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-        TimeElapsedColumn(), TextColumn("{task.fields[what]}"), console=err,
-    )  # fmt: skip
-    task = bar.add_task("leaderboard", total=None, what="")
-
-    def progress(what: str, done: int, total: int) -> None:
-        bar.update(task, completed=done, total=total, what=what)
-
     try:
-        with bar:
+        with _progress() as progress:
             index = build_site(
                 scores_path,
                 out_dir,
@@ -83,3 +72,21 @@ def build(
         raise typer.Exit(2) from None
     stdout.print(f"leaderboard written to {index.parent}; open {index}", highlight=False,
                  soft_wrap=True)  # fmt: skip
+
+
+@contextlib.contextmanager
+def _progress() -> Iterator[Callable[[str, int, int], None]]:
+    """The build's progress bar on stderr, as a ``progress(what, done, total)`` callback."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    bar = Progress(
+        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+        TimeElapsedColumn(), TextColumn("{task.fields[what]}"), console=err,
+    )  # fmt: skip
+    task = bar.add_task("leaderboard", total=None, what="")
+
+    def progress(what: str, done: int, total: int) -> None:
+        bar.update(task, completed=done, total=total, what=what)
+
+    with bar:
+        yield progress

@@ -6,23 +6,18 @@ import hashlib
 import re
 import shutil
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.console import Console
 
 from benchmark import PACKAGE_ROOT
+from benchmark.cli.console import err, fail, stdout
 
-err = Console(stderr=True)
-stdout = Console()
+if TYPE_CHECKING:
+    from benchmark.dme_drl.config import TrainingConfig
 
 SHIPPED_LOG = "training/log.csv"
 SHIPPED_CURVE = "training/learning_curve.png"
-
-
-def _fail(message: str) -> typer.Exit:
-    err.print(f"[bold red]error:[/] {message}", highlight=False)
-    return typer.Exit(2)
 
 
 DATASET_HELP = (
@@ -59,31 +54,63 @@ def train_command(
     ] = False,
 ) -> None:
     """Train a submission's policy on its training split, with checkpoints and resume."""
-    from benchmark.cli.progress import progress_bar
-    from benchmark.dme_drl.config import CONFIG_NAME, TrainingConfigError, load_config
     from benchmark.dme_drl.curves import plot_learning_curve
-    from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME, EpisodeLog, TrainingError, train
-    from benchmark.harness.submission import SubmissionError, read_manifest
+    from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME
+    from benchmark.harness.submission import SubmissionError
 
     if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
-        raise _fail(f"--device must be cpu or cuda, not {device!r}")
+        raise fail(f"--device must be cpu or cuda, not {device!r}")
     track = track_folder(submission, dataset)
+    name, config = _track_config(submission, dataset, track)
+    label = f"{name}-{dataset}" if dataset else name
+    folder = out or PACKAGE_ROOT / "training" / f"{label}-seed{seed}"
+    _train_with_bar(config, folder, name, seed, episodes or config.episodes, resume, device,
+                    tensorboard)  # fmt: skip
+    plot_learning_curve(folder / LOG_NAME, folder / "learning_curve.png", config.warmup_episodes)
+    stdout.print(f"training run: {folder} (weights {folder / WEIGHTS_NAME})")
+    if ship:
+        try:
+            digest = ship_weights(submission, folder, dataset)
+        except SubmissionError as exc:
+            raise fail(str(exc)) from None
+        stdout.print(f"shipped into {track}: {WEIGHTS_NAME} sha256 {digest}")
+
+
+def _track_config(submission: Path, dataset: str | None, track: Path) -> tuple[str, TrainingConfig]:
+    """The submission's name and the track's training config; a missing or wrong one exits 2."""
+    from benchmark.dme_drl.config import CONFIG_NAME, TrainingConfigError, load_config
+    from benchmark.harness.submission import SubmissionError, read_manifest
+
     try:
         manifest = read_manifest(submission)
         config = load_config(track)
     except (SubmissionError, TrainingConfigError) as exc:
         tracks = sorted(p.parent.name for p in submission.glob(f"*/{CONFIG_NAME}"))
         hint = f" (it trains per track: pass --dataset {' or '.join(tracks)})" if tracks else ""
-        raise _fail(f"{exc}{'' if dataset else hint}") from None
+        raise fail(f"{exc}{'' if dataset else hint}") from None
     if dataset and config.dataset != dataset:
-        raise _fail(f"{track / CONFIG_NAME}: field 'dataset' is {config.dataset!r}, "
-                    f"but this is the folder of {dataset!r}")  # fmt: skip
-    label = f"{manifest.name}-{dataset}" if dataset else manifest.name
-    folder = out or PACKAGE_ROOT / "training" / f"{label}-seed{seed}"
-    total = episodes or config.episodes
+        raise fail(f"{track / CONFIG_NAME}: field 'dataset' is {config.dataset!r}, "
+                   f"but this is the folder of {dataset!r}")  # fmt: skip
+    return manifest.name, config
+
+
+def _train_with_bar(
+    config: TrainingConfig,
+    folder: Path,
+    name: str,
+    seed: int,
+    total: int,
+    resume: bool,
+    device: str,
+    tensorboard: bool,
+) -> None:
+    """:func:`train` with a progress bar; a bad run exits 2, an interrupted one 130."""
+    from benchmark.cli.progress import progress_bar
+    from benchmark.dme_drl.train import EpisodeLog, TrainingError, train
+
     bar = progress_bar(err, "training {task.description}", "episode reward {task.fields[reward]}",
                        "steps {task.fields[steps]}")  # fmt: skip
-    task = bar.add_task(manifest.name, total=total, reward="-", steps="-")
+    task = bar.add_task(name, total=total, reward="-", steps="-")
 
     def progress(done: int, all_: int, log: EpisodeLog) -> None:
         row = log.row
@@ -93,18 +120,10 @@ def train_command(
         with bar:
             train(config, folder, seed, total, resume, device, tensorboard, progress)
     except (TrainingError, ValueError) as exc:
-        raise _fail(str(exc)) from None
+        raise fail(str(exc)) from None
     except KeyboardInterrupt:
         err.print(f"interrupted: resume with the same command and --resume --out {folder}")
         raise typer.Exit(130) from None
-    plot_learning_curve(folder / LOG_NAME, folder / "learning_curve.png", config.warmup_episodes)
-    stdout.print(f"training run: {folder} (weights {folder / WEIGHTS_NAME})")
-    if ship:
-        try:
-            digest = ship_weights(submission, folder, dataset)
-        except SubmissionError as exc:
-            raise _fail(str(exc)) from None
-        stdout.print(f"shipped into {track}: {WEIGHTS_NAME} sha256 {digest}")
 
 
 def ship_weights(submission: Path, run: Path, dataset: str | None = None) -> str:
@@ -146,7 +165,7 @@ def compare_command(
 
     weights = track_folder(submission, dataset) / WEIGHTS_NAME
     if not weights.is_file():
-        raise _fail(f"{weights}: missing")
+        raise fail(f"{weights}: missing")
     with Progress(console=err, transient=True) as bar:
         task = bar.add_task("playing", total=None)
         report = compare(weights, dataset, maps=maps, seed=seed,

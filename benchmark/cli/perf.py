@@ -1,0 +1,99 @@
+"""``mre-bench perf``: the simulator's speed in team-steps per second, and the runner's figures."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+from rich.table import Table
+
+from benchmark import PACKAGE_ROOT
+from benchmark.cli.console import fail, stdout
+
+if TYPE_CHECKING:
+    from benchmark.api.policy import PolicyFactory
+    from benchmark.dataset import Dataset
+
+
+def perf_command(
+    dataset: Annotated[str, typer.Option(help="Dataset whose test maps are timed.")] = "usar-v1",
+    quick: Annotated[
+        bool, typer.Option(help="Fewer episodes (a smoke test, not a figure).")
+    ] = False,
+) -> None:
+    """Measure the simulator's speed and print team-steps per second."""
+    from benchmark.dataset import DatasetError, load_dataset
+    from benchmark.harness.submission import SubmissionError, load_submission
+
+    try:
+        ds = load_dataset(dataset)
+        root = PACKAGE_ROOT
+        walk = load_submission(root / "baselines" / "random_walk").factory
+        nf = load_submission(root / "baselines" / "nearest_frontier").factory
+    except (SubmissionError, DatasetError) as exc:
+        raise fail(str(exc)) from None
+    stdout.print(_rates_table(ds, walk, nf, quick))
+    if not quick:
+        _print_protocol_figures(ds, dataset)
+
+
+def _rates_table(ds: Dataset, walk: PolicyFactory, nf: PolicyFactory, quick: bool) -> Table:
+    """Team-steps per second of random walk and nearest frontier on the test maps, then of nearest
+    frontier on cluttered maps of growing size."""
+    import numpy as np
+
+    from benchmark.perf import simulator as perf
+
+    keys = ds.episode_keys("test")
+    specs = [ds.episode(k) for k in (keys[::12] if quick else keys)]
+    rng = np.random.default_rng(20261214)
+    table = Table(title="mre-bench perf (single process)")
+    for column in ("measure", "episodes", "team-steps", "seconds", "team-steps/s"):
+        table.add_column(column, justify="right" if column != "measure" else "left")
+
+    def row(rate: perf.Rate) -> None:
+        table.add_row(
+            rate.label, str(rate.episodes), str(rate.team_steps), f"{rate.seconds:.2f}",
+            f"{rate.per_second:,.0f}",
+        )  # fmt: skip
+
+    # Random walk never completes (T_max steps every episode): a sixth of the episodes, spread
+    # over every map, condition and start, is enough for a stable figure.
+    row(perf.measure(f"random walk, {ds.manifest.id} test", walk, specs[::6]))
+    row(perf.measure(f"nearest frontier, {ds.manifest.id} test", nf, specs))
+    for size in (20, 50, 100, 200):
+        n_maps = 1 if quick or size >= 100 else 2
+        sized = perf.cluttered_specs(size, n_maps, rng, t_max=max(300, 4 * size * size), seed=7)
+        row(
+            perf.measure(f"nearest frontier, {size}x{size} clutter", nf, sized[: 2 if quick else 4])
+        )
+    return table
+
+
+def _print_protocol_figures(ds: Dataset, dataset: str) -> None:
+    """The runner's overhead and speed-up, and the full protocol in a fresh process."""
+    from benchmark.perf import simulator as perf
+
+    root = PACKAGE_ROOT
+    figures = perf.runner_figures(root / "baselines" / "nearest_frontier", dataset)
+    stdout.print(
+        f"runner, full {ds.manifest.id} test protocol of nearest frontier: bare episodes "
+        f"{figures.bare:.2f} s, the runner around them {figures.runner:.2f} s (overhead "
+        f"{figures.overhead:+.1%}, interleaved); runner alone with 1 worker "
+        f"{figures.one_worker:.2f} s, with 2 workers {figures.two_workers:.2f} s "
+        f"(speedup {figures.speedup:.2f}x)"
+    )
+    seconds = perf.end_to_end_seconds(
+        [
+            "-m",
+            "benchmark.perf.simulator",
+            "protocol",
+            str(root / "baselines" / "nearest_frontier"),
+            dataset,
+        ],
+        cwd=root,
+    )
+    stdout.print(
+        f"full {ds.manifest.id} test protocol ({ds.n_episodes('test')} episodes) of nearest "
+        f"frontier, fresh process, start-up included: {seconds:.2f} s"
+    )
