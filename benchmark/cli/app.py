@@ -10,7 +10,7 @@ import sys
 import typer
 
 from benchmark.cli.check import check_command
-from benchmark.cli.console import err
+from benchmark.cli.console import err, styled
 from benchmark.cli.dataset import app as dataset_app
 from benchmark.cli.episode import episode
 from benchmark.cli.heldout import app as heldout_app
@@ -49,3 +49,7 @@ def main() -> None:
     except KeyboardInterrupt:
         err.print("interrupted")
         sys.exit(130)
+    except OSError as exc:  # the last net: a path that cannot be read or written is one line
+        where = f"{exc.filename}: " if exc.filename else ""
+        err.print(styled("bold red", "error:", f" {where}{exc.strerror or exc}"))
+        sys.exit(2)

@@ -10,8 +10,9 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.table import Table
+from rich.text import Text
 
-from benchmark.cli.console import err, stdout
+from benchmark.cli.console import err, stdout, styled
 
 if TYPE_CHECKING:
     from benchmark.harness.conformance import CheckReport
@@ -31,21 +32,25 @@ def check_command(
     episode, the same episode isolated, and determinism."""
     from benchmark.dataset import DatasetError
     from benchmark.harness.conformance import check_submission
+    from benchmark.harness.sandbox import SandboxUnavailable
 
     if not path.is_dir():
-        err.print(f"[bold red]error:[/] {path}: not a folder", highlight=False)
+        err.print(styled("bold red", "error:", f" {path}: not a folder"), highlight=False)
         raise typer.Exit(2)
     try:
         report = check_submission(path, dataset)
-    except DatasetError as exc:
-        err.print(f"[bold red]error:[/] {exc}", highlight=False)
+    except (DatasetError, SandboxUnavailable) as exc:
+        err.print(styled("bold red", "error:", f" {exc}"), highlight=False)
         raise typer.Exit(2) from None
     stdout.print(report_table(report))
     if report.ok:
-        stdout.print(f"[bold green]{path} passes every check[/]", highlight=False)
+        stdout.print(styled("bold green", f"{path} passes every check"), highlight=False)
         return
     failed = report.failures[0].name if report.failures else "?"
-    err.print(f"[bold red]{path} fails the check[/] (first failure: {failed})", highlight=False)
+    err.print(
+        styled("bold red", f"{path} fails the check", f" (first failure: {failed})"),
+        highlight=False,
+    )
     raise typer.Exit(1)
 
 
@@ -58,8 +63,8 @@ def report_table(report: CheckReport) -> Table:
     table.add_column("check", no_wrap=True)
     table.add_column("detail", overflow="fold")
     for item in report.items:
-        mark = "[green]✓[/]" if item.ok else "[bold red]✗[/]"
+        mark = Text("✓", style="green") if item.ok else Text("✗", style="bold red")
         table.add_row(mark, item.name, item.detail)
     for name in ITEMS[len(report.items) :]:
-        table.add_row("-", name, "[dim]not run: needs the items above[/]")
+        table.add_row("-", name, Text("not run: needs the items above", style="dim"))
     return table

@@ -11,7 +11,7 @@ import typer
 from rich.table import Table
 
 from benchmark.api.protocol import START_CORNERS
-from benchmark.cli.console import err, fail, stdout
+from benchmark.cli.console import err, fail, stdout, styled
 from benchmark.cli.options import SplitOption, SubmissionArg
 
 if TYPE_CHECKING:
@@ -41,7 +41,9 @@ def episode(
     """Play one episode of a dataset and print its metrics."""
     from benchmark.sim.metrics import episode_metrics, metrics_dict
 
-    sub, ds, key = _episode_key(submission, dataset, split, map_index, condition, start, replicate)
+    sub, ds, key = _episode_key(
+        submission, dataset, split, map_index, condition, start, replicate, isolated
+    )
     spec = ds.episode(key)
     began = time.perf_counter()
     result = _play(sub, spec, isolated)
@@ -57,7 +59,7 @@ def episode(
         _print_metrics(title, metrics, wall)
     _draw(sub, key, spec, result, png, gif)
     if result.error:
-        err.print(f"[bold red]episode failed:[/] {result.error}", highlight=False)
+        err.print(styled("bold red", "episode failed:", f" {result.error}"), highlight=False)
         raise typer.Exit(1)
 
 
@@ -69,14 +71,19 @@ def _episode_key(
     condition: str,
     start: str,
     replicate: int,
+    isolated: bool,
 ) -> tuple[Submission, Dataset, EpisodeKey]:
     """The submission, the dataset and the episode the options name; a bad option exits 2."""
     from benchmark.dataset import DatasetError, load_dataset
-    from benchmark.harness.submission import SubmissionError, load_submission
+    from benchmark.harness.submission import (
+        SubmissionError,
+        inspect_submission,
+        load_submission,
+    )
     from benchmark.sim.schedule import EpisodeKey
 
     try:
-        sub = load_submission(submission)
+        sub = (inspect_submission if isolated else load_submission)(submission)
         ds = load_dataset(dataset)
         if split not in ("train", "test"):
             raise DatasetError(f"--split must be train or test, not {split!r}")
@@ -101,11 +108,17 @@ def _play(sub: Submission, spec: EpisodeSpec, isolated: bool) -> EpisodeResult:
     """The episode with its maps recorded, in this process or the policies in their own."""
     if isolated:
         from benchmark.harness.isolation import IsolatedRunner
+        from benchmark.harness.sandbox import SandboxUnavailable
 
-        with IsolatedRunner(sub.root, sub.manifest.entry_point) as runner:
-            return runner.run(spec, record_maps=True)
+        try:
+            with IsolatedRunner(sub.root, sub.manifest.entry_point) as runner:
+                return runner.run(spec, record_maps=True)
+        except SandboxUnavailable as exc:
+            raise fail(str(exc)) from None
+    from benchmark.harness.submission import LoadedSubmission
     from benchmark.sim.episode import run_episode
 
+    assert isinstance(sub, LoadedSubmission)
     return run_episode(sub.factory, spec, record_maps=True)
 
 

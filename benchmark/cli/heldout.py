@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from benchmark import PACKAGE_ROOT
-from benchmark.cli.console import err, fail, stdout
+from benchmark.cli.console import err, fail, stdout, styled
 
 if TYPE_CHECKING:
     from benchmark.dataset.heldout_rounds import HeldoutRound
@@ -149,7 +149,7 @@ def run(
         try:
             summary = run_heldout(folder, ds, records, isolated, workers)
         except (SubmissionError, DatasetError, RecordError, RunError) as exc:
-            err.print(f"[bold red]error:[/] {folder}: {exc}", highlight=False)
+            err.print(styled("bold red", "error:", f" {folder}: {exc}"), highlight=False)
             broken += 1
             continue
         stdout.print(f"{folder.name}: {summary.total} episodes, {summary.failed} failed, record "
@@ -173,8 +173,8 @@ def score(
     scores = score_records(records)
     write_scores(scores, out)
     for refusal in scores.refused:
-        err.print(f"[bold red]refused[/] {refusal.record}: {'; '.join(refusal.reasons)}",
-                  highlight=False)  # fmt: skip
+        reasons = "; ".join(refusal.reasons)
+        err.print(styled("bold red", "refused", f" {refusal.record}: {reasons}"), highlight=False)
     stdout.print(f"held-out scores of {len(scores.entries)} record(s) written to {out}")
     if scores.refused:
         raise typer.Exit(1)
@@ -208,8 +208,8 @@ def site(
     except (RecordError, HeldoutError, LeaderboardError) as exc:
         raise fail(str(exc)) from None
     for refusal in comparison.refused:
-        err.print(f"[bold red]not shown[/] {refusal.record}: {'; '.join(refusal.reasons)}",
-                  highlight=False)  # fmt: skip
+        reasons = "; ".join(refusal.reasons)
+        err.print(styled("bold red", "not shown", f" {refusal.record}: {reasons}"), highlight=False)
     flagged = [f"{t.round}: {r.name}" for t in comparison.tracks for r in t.rows if r.flagged]
     stdout.print(f"leaderboard written to {index.parent}; flagged: {', '.join(flagged) or 'none'}")
 

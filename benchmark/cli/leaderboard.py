@@ -10,7 +10,7 @@ from typing import Annotated
 import typer
 
 from benchmark import PACKAGE_ROOT
-from benchmark.cli.console import err, stdout
+from benchmark.cli.console import err, stdout, styled
 
 app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False)
 
@@ -68,7 +68,7 @@ def build(
                 progress=progress,
             )
     except LeaderboardError as exc:
-        err.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        err.print(styled("bold red", "error:", f" {exc}"), highlight=False, soft_wrap=True)
         raise typer.Exit(2) from None
     stdout.print(f"leaderboard written to {index.parent}; open {index}", highlight=False,
                  soft_wrap=True)  # fmt: skip

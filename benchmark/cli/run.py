@@ -12,8 +12,13 @@ import typer
 from rich.table import Table
 
 from benchmark import PACKAGE_ROOT
-from benchmark.cli.console import err, fail, stdout
-from benchmark.cli.options import SplitOption, SubmissionArg
+from benchmark.cli.console import err, fail, stdout, styled
+from benchmark.cli.options import (
+    SetupTimeoutOption,
+    SplitOption,
+    SubmissionArg,
+    positive_seconds,
+)
 
 if TYPE_CHECKING:
     from benchmark.dataset import Dataset
@@ -38,13 +43,15 @@ def run(
         str | None, typer.Option(help="Comma-separated map indices (default: all).")
     ] = None,
     limit: Annotated[
-        int | None, typer.Option(help="Only the first N selected episodes: a quick try.")
+        int | None, typer.Option(min=1, help="Only the first N selected episodes: a quick try.")
     ] = None,
     out: Annotated[
         Path | None,
         typer.Option(help="Run folder (default: submissions/<name>/runs/<dataset>-<split>)."),
     ] = None,
-    workers: Annotated[int, typer.Option(help="Local worker processes (default: all cores).")] = 0,
+    workers: Annotated[
+        int, typer.Option(min=0, help="Local worker processes (default 0: all cores).")
+    ] = 0,
     executor: Annotated[str, typer.Option(help="local (a process pool) or ray.")] = "local",
     address: Annotated[
         str | None, typer.Option(help="Ray cluster address (default: a local Ray).")
@@ -52,15 +59,20 @@ def run(
     isolated: Annotated[
         bool, typer.Option(help="Each policy in its own process (for untrusted code).")
     ] = False,
-    decision_timeout: Annotated[float, typer.Option(help="Seconds one decision may take.")] = 10.0,
+    decision_timeout: Annotated[
+        float, typer.Option(callback=positive_seconds, help="Seconds one decision may take.")
+    ] = 10.0,
     memory_mb: Annotated[
-        int | None, typer.Option(help="Memory limit per policy process (with --isolated).")
+        int | None,
+        typer.Option(min=1, help="Memory limit per policy process, MiB (with --isolated)."),
     ] = None,
+    setup_timeout: SetupTimeoutOption = 120.0,
 ) -> None:
     """Run a submission over a dataset's protocol into a resumable, verifiable run record."""
     name, ds, options = _run_options(
         submission, dataset, split, conditions, starts, replicates, maps, limit=limit,
         isolated=isolated, decision_timeout=decision_timeout, memory_mb=memory_mb,
+        setup_timeout=setup_timeout,
     )  # fmt: skip
     folder = out or PACKAGE_ROOT / "submissions" / name / "runs" / f"{ds.id}-{split}"
     n_workers = workers or os.cpu_count() or 1
@@ -164,7 +176,9 @@ def _report(summary: RunSummary, folder: Path) -> None:
         raise typer.Exit(130)
     stdout.print(f"run record: {folder}")
     if summary.failed:
-        err.print(f"[bold red]{summary.failed} episode(s) failed[/] (see the error field)")
+        err.print(
+            styled("bold red", f"{summary.failed} episode(s) failed", " (see the error field)")
+        )
         raise typer.Exit(1)
 
 

@@ -9,7 +9,7 @@ import typer
 from rich.table import Table
 
 from benchmark import PACKAGE_ROOT
-from benchmark.cli.console import err, fail, stdout
+from benchmark.cli.console import err, fail, stdout, styled
 
 if TYPE_CHECKING:
     from benchmark.scoring.scores import Scores
@@ -35,7 +35,7 @@ def score(
     write_scores(scores, target)
     _print_scores(scores)
     for refusal in scores.refused:
-        err.print(f"[bold red]refused[/] {refusal.record}:", highlight=False)
+        err.print(styled("bold red", "refused", f" {refusal.record}:"), highlight=False)
         for reason in refusal.reasons:
             err.print(f"  {reason}", highlight=False)
     stdout.print(f"scores of {len(scores.entries)} record(s) written to {target}")

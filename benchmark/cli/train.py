@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from benchmark import PACKAGE_ROOT
-from benchmark.cli.console import err, fail, stdout
+from benchmark.cli.console import err, fail, stdout, styled
 
 if TYPE_CHECKING:
     from benchmark.dme_drl.config import TrainingConfig
@@ -183,5 +183,5 @@ def compare_command(
                       f"{c.steps_vs.won:.0%}")  # fmt: skip
     stdout.print(table)
     if not report.learned:
-        err.print("[bold red]the trained actor does not beat every control[/]")
+        err.print(styled("bold red", "the trained actor does not beat every control"))
         raise typer.Exit(1)

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from benchmark.cli.console import err, fail, stdout
+from benchmark.cli.console import err, fail, stdout, styled
 
 
 def verify(
@@ -83,14 +83,17 @@ def _verify_folder(
 
             verdict = verify_run(folder, sample, nonce, isolated, submission, advance)
     except (RecordError, SubmissionError, DatasetError) as exc:
-        err.print(f"[bold red]FAIL[/] {folder}: {exc}", highlight=False)
+        err.print(styled("bold red", "FAIL", f" {folder}: {exc}"), highlight=False)
         return False
     if verdict.ok:
         stdout.print(
             f"OK {folder}: record complete, {verdict.checked} episodes replayed identically"
         )
         return True
-    err.print(f"[bold red]FAIL[/] {folder}: {len(verdict.problems)} problem(s)", highlight=False)
+    err.print(
+        styled("bold red", "FAIL", f" {folder}: {len(verdict.problems)} problem(s)"),
+        highlight=False,
+    )
     for problem in verdict.problems:
         err.print(f"  {problem}", highlight=False)
     return False

@@ -94,7 +94,7 @@ class RunOptions(_Strict):
     starts: list[str]
     replicates: list[int]
     maps: list[int]
-    limit: int | None = None
+    limit: int | None = Field(default=None, ge=1)
     """Only the first ``limit`` episodes of the selection, in canonical order."""
     isolated: bool = False
     """Each policy in its own process that sees only observations."""

@@ -9,7 +9,13 @@ from typing import Any
 from benchmark.dataset import Dataset, DatasetError, load_dataset
 from benchmark.dataset.store import track_of
 from benchmark.harness.records import RunOptions
-from benchmark.harness.submission import MANIFEST_NAME, Submission, load_submission
+from benchmark.harness.sandbox import SandboxUnavailable, require_sandbox
+from benchmark.harness.submission import (
+    MANIFEST_NAME,
+    Submission,
+    inspect_submission,
+    load_submission,
+)
 from benchmark.sim.episode import ScheduleDriftError
 from benchmark.sim.schedule import EpisodeKey
 
@@ -60,7 +66,15 @@ def line_key(ds: Dataset, key: EpisodeKey) -> tuple[str, int, str, str, int]:
 def plan_run(folder: Path, options: RunOptions) -> tuple[Submission, Dataset, list[EpisodeKey]]:
     """The submission, the dataset and the selected episodes, each checked before the run
     writes anything."""
-    sub = load_submission(folder)
+    if options.isolated:
+        # Untrusted code is never imported here; refuse now if it cannot run anywhere else.
+        try:
+            require_sandbox()
+        except SandboxUnavailable as exc:
+            raise RunError(str(exc)) from None
+        sub = inspect_submission(folder)
+    else:
+        sub = load_submission(folder)
     # A held-out round of a track takes the track's weights.
     sub.manifest.check_dataset(track_of(options.dataset), folder / MANIFEST_NAME)
     ds = load_dataset(options.dataset)

@@ -14,6 +14,7 @@ The parts live beside it: ``run_plan`` (options and the episodes they select), `
 from __future__ import annotations
 
 import json
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -158,6 +159,16 @@ def _record_in_order(
             interrupted = True
         except ScheduleDriftError as exc:
             raise RunError(f"{exc}; the episodes recorded so far in {out} stay valid") from None
+        except OSError as exc:  # a full disk, a folder gone read-only: say so, keep the prefix
+            raise RunError(
+                f"{out}: writing the record failed ({exc.strerror or exc}); the episodes "
+                "recorded so far stay valid, and the same command resumes"
+            ) from None
         finally:
-            sync(episodes, timings)
+            failing = sys.exc_info()[1] is not None
+            try:
+                sync(episodes, timings)
+            except OSError:
+                if not failing:  # else the error already on its way says it better
+                    raise
     return ran, failed, interrupted

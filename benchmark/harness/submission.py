@@ -103,8 +103,17 @@ class SubmissionManifest(BaseModel):
 
 @dataclass(frozen=True)
 class Submission:
+    """A folder whose manifest and files were checked; none of its code was imported (an
+    untrusted submission's runs nowhere but in the sandbox)."""
+
     root: Path
     manifest: SubmissionManifest
+
+
+@dataclass(frozen=True)
+class LoadedSubmission(Submission):
+    """The same, with its factory imported into this process: trusted code only."""
+
     factory: PolicyFactory
 
 
@@ -245,8 +254,17 @@ def load_factory(folder: Path, entry_point: str) -> PolicyFactory:
     return factory
 
 
-def load_submission(folder: Path) -> Submission:
+def inspect_submission(folder: Path) -> Submission:
+    """The manifest and file checks of a folder, without importing any of its code: what an
+    untrusted (sandboxed) run knows of it in the simulator's process."""
     folder = Path(folder)
     manifest = read_manifest(folder)
     check_files(folder, manifest)
-    return Submission(folder, manifest, load_factory(folder, manifest.entry_point))
+    return Submission(folder, manifest)
+
+
+def load_submission(folder: Path) -> LoadedSubmission:
+    """The same, and its factory imported into this process: for trusted code only."""
+    sub = inspect_submission(folder)
+    factory = load_factory(sub.root, sub.manifest.entry_point)
+    return LoadedSubmission(sub.root, sub.manifest, factory)

@@ -57,6 +57,7 @@ class _Replayer:
 
     def __init__(self, provenance: Provenance, isolated: bool) -> None:
         from benchmark.harness.records import code_digest
+        from benchmark.harness.sandbox import SandboxUnavailable
         from benchmark.harness.submission import SubmissionError, load_submission, read_manifest
         from benchmark.harness.verify import resolve_submission
 
@@ -80,6 +81,8 @@ class _Replayer:
                 self.factory = load_submission(folder).factory
         except (SubmissionError, OSError) as exc:
             self.problem = f"the submission cannot be loaded ({exc})"
+        except SandboxUnavailable as exc:
+            self.problem = f"no sandbox to replay it in ({exc})"
 
     def known_frames(self, ds: Dataset, key: EpisodeKey, line: EpisodeLine) -> np.ndarray | None:
         if self.problem:
