@@ -3,10 +3,14 @@ file and the field."""
 
 from __future__ import annotations
 
+import tomllib
 from collections.abc import Collection
 from pathlib import Path
+from typing import TypeVar
 
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
+
+Model = TypeVar("Model", bound=BaseModel)
 
 
 def format_errors(source: Path | str, exc: ValidationError, drop: Collection[str] = ()) -> str:
@@ -20,3 +24,16 @@ def format_errors(source: Path | str, exc: ValidationError, drop: Collection[str
         loc = ".".join(str(p) for p in err["loc"] if p not in drop) or "(top level)"
         lines.append(f"{source}: field {loc!r}: {err['msg']}")
     return "\n".join(lines)
+
+
+def read_toml_model(path: Path, model: type[Model], error: type[Exception]) -> Model:
+    """Parse a TOML file a person wrote into ``model``; ``error`` names the file, and the field
+    for a wrong value. A missing file raises ``FileNotFoundError`` for the caller to word."""
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: not valid TOML: {exc}") from None
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        raise error(format_errors(path, exc)) from None

@@ -7,15 +7,13 @@ import json
 from pathlib import Path
 
 import pytest
+from test_dataset_cli import TINY_SPEC
 from typer.testing import CliRunner
 
 from benchmark import PACKAGE_ROOT
 from benchmark.cli.heldout import app
 from benchmark.dataset import (
     SPECS,
-    USAR_V1,
-    DatasetSpec,
-    GeneratorSpec,
     build_dataset,
     load_dataset,
 )
@@ -33,18 +31,6 @@ runner = CliRunner()
 SEED = "7355608123456789012"
 """The test's secret: a seed of the accepted size that no real round uses."""
 BASELINES = ("nearest_frontier", "random_walk")
-TINY_SPEC = DatasetSpec(
-    id="tiny-v1",
-    version=1,
-    protocol=USAR_V1.protocol,
-    generator=GeneratorSpec(
-        name="usar-cluttered", seed=3, shape=(6, 9), density_range=(0.1, 0.2), n_train=1, n_test=2
-    ),
-    rules=USAR_V1.rules,
-    conditions=USAR_V1.conditions[:1],
-    start_corners=USAR_V1.start_corners,
-    replicates=1,
-)
 """A track of 8 test episodes (2 maps, 1 condition, 4 starts, 1 replicate)."""
 
 

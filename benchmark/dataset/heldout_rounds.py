@@ -8,16 +8,15 @@ building the round again (:func:`check_revealed`): the manifest must have the li
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Field, model_validator
 
 from benchmark import PACKAGE_ROOT
 from benchmark.dataset.base import StrictModel
 from benchmark.dataset.heldout import HeldoutError, heldout_id, regenerate_digest
 from benchmark.dataset.store import HELDOUT_ID
-from benchmark.validation import format_errors
+from benchmark.validation import read_toml_model
 
 ROUNDS_FILE = PACKAGE_ROOT / "leaderboard" / "heldout.toml"
 HEADER = """\
@@ -98,15 +97,9 @@ class HeldoutRounds(StrictModel):
 def read_rounds(path: Path = ROUNDS_FILE) -> HeldoutRounds:
     """Parse ``heldout.toml`` strictly; a missing file is no rounds; errors name the field."""
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        return read_toml_model(path, HeldoutRounds, HeldoutError)
     except FileNotFoundError:
         return HeldoutRounds()
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise HeldoutError(f"{path}: not valid TOML: {exc}") from None
-    try:
-        return HeldoutRounds.model_validate(data)
-    except ValidationError as exc:
-        raise HeldoutError(format_errors(path, exc)) from None
 
 
 def _value(v: str | None) -> str:

@@ -11,16 +11,15 @@ import json
 import os
 import re
 import sys
-import tomllib
 import types
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from benchmark.api.policy import PolicyFactory
-from benchmark.validation import format_errors
+from benchmark.validation import read_toml_model
 
 MANIFEST_NAME = "submission.toml"
 
@@ -128,14 +127,7 @@ def read_manifest(folder: Path) -> SubmissionManifest:
         raise SubmissionError(
             f"{path}: {size} bytes, over the {MANIFEST_MAX_BYTES}-byte limit of a manifest"
         )
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise SubmissionError(f"{path}: not valid TOML: {exc}") from None
-    try:
-        return SubmissionManifest.model_validate(data)
-    except ValidationError as exc:
-        raise SubmissionError(format_errors(path, exc)) from None
+    return read_toml_model(path, SubmissionManifest, SubmissionError)
 
 
 def check_files(folder: Path, manifest: SubmissionManifest) -> None:
