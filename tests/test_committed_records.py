@@ -1,7 +1,8 @@
 """The run records committed under submissions/ are complete, current, and replay exactly.
 
 A change to the simulator, a dataset or a baseline that alters results makes this fail: the
-records are then regenerated (`mre-bench run baselines/<name>`), never edited.
+records are then regenerated (`mre-bench run baselines/<name> --out
+submissions/<name>/runs/<dataset>-test`), never edited.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from benchmark import PACKAGE_ROOT
+from benchmark.harness.records import read_provenance
 from benchmark.harness.verify import verify_run
 
 RECORDS = sorted(p.parent for p in (PACKAGE_ROOT / "submissions").glob("*/runs/*/provenance.json"))
@@ -39,15 +41,39 @@ def test_every_baseline_meant_for_floorplan_has_a_full_floorplan_record() -> Non
 
 @pytest.mark.parametrize("record", RECORDS, ids=[str(p.relative_to(PACKAGE_ROOT)) for p in RECORDS])
 def test_committed_record_verifies(record: Path) -> None:
-    verdict = verify_run(record, sample=4, nonce=bytes(16))
+    # A contributed method's code is replayed in the sandbox, here as in the pull-request check:
+    # this suite also runs on the merge of a pull request. Bundled baselines run as recorded.
+    bundled = read_provenance(record).submission.folder.startswith("baselines/")
+    verdict = verify_run(record, sample=4, nonce=bytes(16), isolated=None if bundled else True)
     assert verdict.ok, "\n".join(verdict.problems)
     assert verdict.checked == 4
 
 
-def test_committed_scores_are_those_of_the_committed_records() -> None:
-    from benchmark.scoring.scores import read_scores, score
+def test_every_committed_record_is_scored() -> None:
+    """A record `score` would refuse (not the full protocol, a second record of a method on a
+    track, a name that disagrees) drops its method from the published site, so it fails here, and
+    in the pull-request workflow, which runs this suite on the merge.
 
-    committed = read_scores(PACKAGE_ROOT / "leaderboard" / "scores.json")
-    assert committed == score(PACKAGE_ROOT / "submissions"), (
-        "leaderboard/scores.json is stale: run `mre-bench score submissions/`"
+    ``leaderboard/scores.json`` is not compared with the records: the publishing workflow scores
+    them on every push to main and commits the file when it changed (CONTRIBUTING.md), so after a
+    merge it may lag the records until that workflow has run.
+    """
+    from benchmark.scoring.scores import score
+
+    root = PACKAGE_ROOT / "submissions"
+    scores = score(root)
+    assert not scores.refused, "\n".join(
+        f"{r.record}: {reason}" for r in scores.refused for reason in r.reasons
     )
+    assert sorted(e.record for e in scores.entries) == [
+        p.relative_to(root).as_posix() for p in RECORDS
+    ]
+
+
+def test_the_committed_scores_file_is_readable() -> None:
+    """`mre-bench leaderboard build` reads it as it is in a fresh clone: a change to the scores'
+    format regenerates it (`mre-bench score submissions/`) in the same commit."""
+    from benchmark.scoring.scores import read_scores
+
+    scores = read_scores(PACKAGE_ROOT / "leaderboard" / "scores.json")
+    assert scores.entries

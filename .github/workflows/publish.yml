@@ -2,6 +2,15 @@
 # on the current held-out round of each track (maps drawn here from the maintainers' secret seed),
 # those records scored too, and the site built with both and deployed to GitHub Pages.
 #
+# It is also who updates leaderboard/scores.json: nobody edits or commits it by hand, and a
+# contribution's pull request never touches it (CONTRIBUTING.md). The public scores are made
+# before any submission's code runs in this workflow, uploaded, and committed back to main by the
+# job commit-scores when they differ from the committed file; that job runs no project code and
+# is the only one that may write to the repository. A push made with the workflow's token starts
+# no workflow, so this one does not run again on its own commit. Where branch protection forbids
+# pushes to main, let github-actions[bot] bypass it for that job, or the committed file lags the
+# site (the site is always built from fresh scores).
+#
 # The secret MRE_HELDOUT_SEED (Settings > Secrets and variables > Actions) is the current round's
 # seed (docs/heldout.md). It reaches only the steps that build the held-out maps, through the
 # environment, and no command prints it (GitHub masks it in logs as well). The held-out maps and
@@ -54,13 +63,24 @@ jobs:
           python-version: "3.11"
 
       - name: Install (as .ci/run does)
+        env:
+          # A repository variable naming PyTorch's CPU-only wheel index (see submissions.yml).
+          PYTORCH_CPU_INDEX: ${{ vars.PYTORCH_CPU_INDEX }}
         run: |
           python -m pip install --quiet --upgrade pip
-          python -m pip install --quiet torch==2.13.0
+          python -m pip install --quiet torch==2.13.0 \
+            ${PYTORCH_CPU_INDEX:+--index-url "$PYTORCH_CPU_INDEX"}
           python -m pip install --quiet -e '.[dev]'
 
       - name: Score the committed records
         run: mre-bench score submissions/
+
+      - name: Keep the scores for commit-scores (made before any submission's code has run)
+        uses: actions/upload-artifact@v4
+        with:
+          name: scores
+          path: leaderboard/scores.json
+          if-no-files-found: error
 
       - name: Reproduce every revealed held-out round
         run: mre-bench heldout verify
@@ -102,6 +122,42 @@ jobs:
       - uses: actions/upload-pages-artifact@v3
         with:
           path: ${{ runner.temp }}/site
+
+  commit-scores:
+    # Runs even when the held-out part of build fails: the public scores were uploaded first.
+    needs: build
+    if: ${{ !cancelled() }}
+    runs-on: ubuntu-latest
+    permissions:
+      contents: write
+    steps:
+      - name: Check out the commit that was scored
+        uses: actions/checkout@v4
+
+      - name: Take the fresh scores
+        uses: actions/download-artifact@v4
+        with:
+          name: scores
+          path: leaderboard
+
+      - name: Commit leaderboard/scores.json when it changed
+        run: |
+          if git diff --quiet -- leaderboard/scores.json; then
+            echo "leaderboard/scores.json is current"; exit 0
+          fi
+          git config user.name "github-actions[bot]"
+          git config user.email "41898282+github-actions[bot]@users.noreply.github.com"
+          git commit -m "leaderboard: scores of ${GITHUB_SHA::12}" -- leaderboard/scores.json
+          # Only onto the commit that was scored: if main has moved on, that push's own run
+          # scores everything again and commits instead.
+          if ! git push origin "HEAD:refs/heads/main"; then
+            git fetch --quiet origin main
+            if [ "$(git rev-parse FETCH_HEAD)" = "$GITHUB_SHA" ]; then
+              echo "::error::could not push leaderboard/scores.json to main (branch protection?)"
+              exit 1
+            fi
+            echo "::notice::main moved on since ${GITHUB_SHA::12}; its own run commits the scores"
+          fi
 
   deploy:
     needs: build

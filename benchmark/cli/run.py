@@ -47,7 +47,7 @@ def run(
     ] = None,
     out: Annotated[
         Path | None,
-        typer.Option(help="Run folder (default: submissions/<name>/runs/<dataset>-<split>)."),
+        typer.Option(help="Run folder (default: out/<name>/<dataset>-<split>, ignored by git)."),
     ] = None,
     workers: Annotated[
         int, typer.Option(min=0, help="Local worker processes (default 0: all cores).")
@@ -74,13 +74,19 @@ def run(
         isolated=isolated, decision_timeout=decision_timeout, memory_mb=memory_mb,
         setup_timeout=setup_timeout,
     )  # fmt: skip
-    folder = out or PACKAGE_ROOT / "submissions" / name / "runs" / f"{ds.id}-{split}"
+    folder = out or default_folder(name, ds.id, split)
     n_workers = workers or os.cpu_count() or 1
     summary = _run_with_bar(
         submission, options, folder, name, workers=n_workers, executor=executor, address=address
     )
     _print_run_table(folder)
     _report(summary, folder)
+
+
+def default_folder(name: str, dataset: str, split: str) -> Path:
+    """Where a run goes without ``--out``: a scratch folder git ignores, never a committed record
+    (those are written on purpose, with ``--out submissions/<name>/runs/<dataset>-<split>``)."""
+    return PACKAGE_ROOT / "out" / name / f"{dataset}-{split}"
 
 
 def _run_options(

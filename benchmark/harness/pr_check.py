@@ -106,7 +106,7 @@ def check_changed(
     if not record_dirs:
         verdict.problems.append(
             f"no run record under {folder}/runs/: run `mre-bench run {code_folder(folder, repo)}`"
-            f" (it writes {folder}/runs/<dataset>-<split>/), then `mre-bench verify "
+            f" with `--out {folder}/runs/<dataset>-test`, then `mre-bench verify "
             f"{folder}`, and commit the run folder with the pull request"
         )
         return verdict
