@@ -6,6 +6,7 @@ import importlib.util
 import math
 import subprocess
 import sys
+from dataclasses import fields, replace
 from pathlib import Path
 from types import ModuleType
 
@@ -16,7 +17,11 @@ from PIL import Image
 
 from benchmark import render
 from benchmark.api.protocol import USAR_CONDITIONS, Condition, Rules, corner_starts
-from benchmark.sim.episode import EpisodeSpec, run_episode
+from benchmark.harness.submission import load_submission
+from benchmark.render.marks import frontier_cells
+from benchmark.render.titles import EpisodeLabel
+from benchmark.sim.episode import EpisodeResult, EpisodeSpec, run_episode
+from benchmark.sim.extras import EpisodeExtras
 from benchmark.sim.maps import explorable_mask, generate_cluttered
 from benchmark.sim.metrics import step_distances
 from benchmark.sim.schedule import EpisodeKey, make_schedule
@@ -338,3 +343,171 @@ def test_rendering_never_imports_pyplot(tmp_path: Path) -> None:
         "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot was imported'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+
+
+# ------------------------------------------------------------------------------------ extras
+
+
+@pytest.fixture(scope="module")
+def talk(grid: np.ndarray) -> EpisodeResult:
+    """Market under comm-80 with its extras: goals, messages and each robot's map per step."""
+    spec = _spec(grid, USAR_CONDITIONS[1])
+    factory = load_submission(ROOT / "baselines" / "market").factory
+    result = run_episode(factory, spec, record_maps=True)
+    assert result.error is None and result.extras is not None
+    assert result.extras.received.any() and (result.extras.goals >= 0).any()
+    return result
+
+
+def _extras(result: EpisodeResult) -> EpisodeExtras:
+    assert result.extras is not None
+    return result.extras
+
+
+def _upto(result: EpisodeResult, t: int) -> tuple[Trajectory, EpisodeExtras]:
+    """The trajectory and extras as if the episode had ended at step ``t``."""
+    traj, extras = result.trajectory, _extras(result)
+    cut = {f.name: getattr(traj, f.name) for f in fields(traj)}
+    cut = {k: v[: t + 1] if isinstance(v, np.ndarray) else v for k, v in cut.items()}
+    first = np.where(extras.first_known <= t, extras.first_known, -1)
+    return Trajectory(**cut), EpisodeExtras(
+        extras.goals[: t + 1], extras.received[: t + 1], first.astype(np.int32)
+    )
+
+
+def _message_step(result: EpisodeResult) -> int:
+    return int(np.flatnonzero(_extras(result).received.any(axis=(1, 2)))[0])
+
+
+def test_episode_label_names_every_field() -> None:
+    label = EpisodeLabel("market", "usar-v1", "test", 3, "comm-80", "bottom-right", 2)
+    one, two = label.text(), label.text(lines=2)
+    for field in ("market", "usar-v1 test map 3", "comm-80", "start bottom-right", "replicate 2"):
+        assert field in one and field in two.replace("\n", " · ")
+    assert "\n" not in one and len(two.splitlines()) == 2
+    assert two.replace("\n", " · ") == one
+
+
+def test_frontier_cells_are_known_free_cells_beside_unknown_ones() -> None:
+    rng = np.random.default_rng(5)
+    own = rng.choice(np.array([-1, 0, 1], dtype=np.int8), size=(9, 11))
+    padded = np.pad(own, 1, constant_values=0)  # outside the map is not unknown
+    beside = np.zeros(own.shape, dtype=bool)
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            beside |= padded[1 + dr : 10 + dr, 1 + dc : 12 + dc] == -1
+    assert np.array_equal(frontier_cells(own), (own == 0) & beside)
+
+
+def test_episode_png_draws_frontiers_goals_and_messages(
+    grid: np.ndarray, talk: EpisodeResult, tmp_path: Path
+) -> None:
+    extras = _extras(talk)
+
+    def draw(name: str, **kwargs: object) -> np.ndarray:
+        options: dict = {"extras": extras, "robot_maps": False, **kwargs}
+        render.save_episode_png(grid, talk.trajectory, tmp_path / name, title="t", **options)
+        return _pixels(tmp_path / name)
+
+    full = draw("full.png")
+    no_goals = replace(extras, goals=np.full_like(extras.goals, -1))
+    no_messages = replace(extras, received=np.zeros_like(extras.received))
+    for name, other in [
+        ("frontiers", draw("a.png", frontiers=False)),
+        ("goals", draw("b.png", extras=no_goals)),
+        ("messages", draw("c.png", extras=no_messages)),
+    ]:
+        assert other.shape == full.shape, name
+        assert np.any(other != full), name
+
+
+def test_episode_png_takes_robot_maps_from_extras_or_leaves_them_out(
+    grid: np.ndarray, talk: EpisodeResult, tmp_path: Path
+) -> None:
+    traj, extras = talk.trajectory, _extras(talk)
+    render.save_episode_png(grid, traj, tmp_path / "maps.png", extras=extras)
+    render.save_episode_png(
+        grid, traj, tmp_path / "given.png", local_maps=talk.final_maps, extras=extras
+    )
+    render.save_episode_png(grid, traj, tmp_path / "team.png", extras=extras, robot_maps=False)
+    maps, given = _pixels(tmp_path / "maps.png"), _pixels(tmp_path / "given.png")
+    assert np.array_equal(maps, given)  # the extras' last maps are the final maps
+    with Image.open(tmp_path / "team.png") as team:
+        assert team.size[0] == maps.shape[1] and maps.shape[0] > team.size[1] * 1.2
+    # A robot's panel shows its own map: another map for robot 1 changes the picture.
+    other = replace(extras, first_known=extras.first_known.copy())
+    other.first_known[1] = -1
+    render.save_episode_png(grid, traj, tmp_path / "blind.png", extras=other)
+    assert np.any(_pixels(tmp_path / "blind.png") != maps)
+
+
+def test_episode_figures_refuse_extras_of_another_episode(
+    grid: np.ndarray, talk: EpisodeResult, walk: Trajectory, tmp_path: Path
+) -> None:
+    extras = _extras(talk)
+    with pytest.raises(ValueError, match=r"extras\.goals"):
+        render.save_episode_png(grid, walk, tmp_path / "bad.png", extras=extras)
+    narrow = replace(extras, first_known=extras.first_known[:, :, :-1])
+    with pytest.raises(ValueError, match=r"extras\.first_known"):
+        render.save_episode_gif(grid, talk.trajectory, tmp_path / "bad.gif", extras=narrow)
+    with pytest.raises(ValueError, match="robot_maps needs"):
+        render.save_episode_gif(grid, talk.trajectory, tmp_path / "bad.gif", robot_maps=True)
+
+
+def test_gif_draws_frontiers_goals_and_messages(
+    grid: np.ndarray, talk: EpisodeResult, tmp_path: Path
+) -> None:
+    """At a step where a message crossed a link, each mark changes the frame."""
+    traj, extras = _upto(talk, _message_step(talk))
+
+    def frame(name: str, **kwargs: object) -> np.ndarray:
+        options: dict = {"extras": extras, "max_frames": 1, **kwargs}
+        render.save_episode_gif(grid, traj, tmp_path / name, **options)
+        return _pixels(tmp_path / name)
+
+    full = frame("full.gif")
+    no_goals = replace(extras, goals=np.full_like(extras.goals, -1))
+    no_messages = replace(extras, received=np.zeros_like(extras.received))
+    for name, other in [
+        ("frontiers", frame("a.gif", frontiers=False)),
+        ("goals", frame("b.gif", extras=no_goals)),
+        ("messages", frame("c.gif", extras=no_messages)),
+    ]:
+        assert other.shape == full.shape, name
+        assert np.abs(other - full).sum(axis=-1).astype(bool).sum() > 10, name
+    assert frame("d.gif", title="market · usar-v1\ncomm-80").shape[0] > full.shape[0]
+
+
+def test_gif_known_area_from_extras_is_the_recorded_one(
+    grid: np.ndarray, talk: EpisodeResult, tmp_path: Path
+) -> None:
+    traj, extras = talk.trajectory, _extras(talk)
+    render.save_episode_gif(grid, traj, tmp_path / "a.gif", max_frames=4, extras=extras)
+    render.save_episode_gif(
+        grid, traj, tmp_path / "b.gif", max_frames=4, extras=extras, known_frames=talk.known_frames
+    )
+    for k in range(4):
+        assert np.array_equal(_pixels(tmp_path / "a.gif", k), _pixels(tmp_path / "b.gif", k))
+
+
+def test_gif_robot_maps_add_a_panel_per_robot(
+    grid: np.ndarray, talk: EpisodeResult, tmp_path: Path
+) -> None:
+    traj, extras = talk.trajectory, _extras(talk)
+    render.save_episode_gif(grid, traj, tmp_path / "team.gif", max_frames=3, extras=extras)
+    render.save_episode_gif(
+        grid, traj, tmp_path / "maps.gif", max_frames=3, extras=extras, robot_maps=True
+    )
+    team, maps = _pixels(tmp_path / "team.gif", 1), _pixels(tmp_path / "maps.gif", 1)
+    assert maps.shape[0] == team.shape[0] and maps.shape[1] > team.shape[1] * 1.15
+    with Image.open(tmp_path / "maps.gif") as im:
+        assert im.n_frames == 3
+    # The panels follow each robot's own map, frame by frame.
+    other = replace(extras, first_known=extras.first_known.copy())
+    other.first_known[2] = -1
+    render.save_episode_gif(
+        grid, traj, tmp_path / "blind.gif", max_frames=3, extras=other, robot_maps=True
+    )
+    blind = _pixels(tmp_path / "blind.gif", 1)
+    right = team.shape[1]  # the panels lie right of the team's map
+    assert np.any(blind[:, right:] != maps[:, right:])

@@ -17,6 +17,7 @@ from benchmark.cli.options import SplitOption, SubmissionArg
 if TYPE_CHECKING:
     from benchmark.dataset import Dataset
     from benchmark.harness.submission import Submission
+    from benchmark.render.titles import EpisodeLabel
     from benchmark.sim.episode import EpisodeResult, EpisodeSpec
     from benchmark.sim.schedule import EpisodeKey
 
@@ -35,6 +36,14 @@ def episode(
         Path | None, typer.Option(help="Write a PNG of the team's paths and maps.")
     ] = None,
     gif: Annotated[Path | None, typer.Option(help="Write an animated GIF replay.")] = None,
+    robot_maps: Annotated[
+        bool,
+        typer.Option(
+            "--robot-maps",
+            help="Draw each robot's own map (frontiers, goal) beside the team's: a panel per "
+            "robot in the PNG and in every GIF frame.",
+        ),
+    ] = False,
     isolated: Annotated[bool, typer.Option(help="Run each policy in its own process.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the metrics as JSON.")] = False,
 ) -> None:
@@ -54,10 +63,9 @@ def episode(
     if as_json:
         stdout.print_json(json.dumps(metrics))
     else:
-        title = (f"{sub.manifest.name} on {ds.manifest.id} {split} map {map_index}, "
-                 f"{condition}, {start}, replicate {replicate}")  # fmt: skip
-        _print_metrics(title, metrics, wall)
-    _draw(sub, key, spec, result, png, gif)
+        _print_metrics(_label(sub, ds, key).text(), metrics, wall)
+    if png is not None or gif is not None:
+        _draw(_label(sub, ds, key), spec, result, png, gif, robot_maps)
     if result.error:
         err.print(styled("bold red", "episode failed:", f" {result.error}"), highlight=False)
         raise typer.Exit(1)
@@ -104,6 +112,21 @@ def _episode_key(
     return sub, ds, key
 
 
+def _label(sub: Submission, ds: Dataset, key: EpisodeKey) -> EpisodeLabel:
+    """Every field that names the episode, for the table and the figures' titles."""
+    from benchmark.render.titles import EpisodeLabel  # here: matplotlib loads with render
+
+    return EpisodeLabel(
+        method=sub.manifest.name,
+        dataset=ds.manifest.id,
+        split=key.split,
+        map_index=key.map_index,
+        condition=ds.manifest.conditions[key.condition].name,
+        start=START_CORNERS[key.start],
+        replicate=key.replicate,
+    )
+
+
 def _play(sub: Submission, spec: EpisodeSpec, isolated: bool) -> EpisodeResult:
     """The episode with its maps recorded, in this process or the policies in their own."""
     if isolated:
@@ -134,31 +157,38 @@ def _print_metrics(title: str, metrics: dict[str, object], wall: float) -> None:
 
 
 def _draw(
-    sub: Submission,
-    key: EpisodeKey,
+    label: EpisodeLabel,
     spec: EpisodeSpec,
     result: EpisodeResult,
     png: Path | None,
     gif: Path | None,
+    robot_maps: bool,
 ) -> None:
-    """Write the PNG and the GIF replay that were asked for."""
-    if png is None and gif is None:
-        return
+    """Write the PNG and the GIF replay that were asked for, titled with the episode's label."""
     from benchmark import render
 
     if png is not None:
-        title = table_title(sub, key)
         render.save_episode_png(
-            spec.grid, result.trajectory, png, title=title, local_maps=result.final_maps
+            spec.grid,
+            result.trajectory,
+            png,
+            title=label.text(),
+            local_maps=result.final_maps,
+            extras=result.extras,
+            robot_maps=robot_maps,
         )
         stdout.print(f"wrote {png}")
     if gif is not None:
-        render.save_episode_gif(spec.grid, result.trajectory, gif, known_frames=result.known_frames)
+        render.save_episode_gif(
+            spec.grid,
+            result.trajectory,
+            gif,
+            known_frames=result.known_frames,
+            title=label.text(lines=2),
+            extras=result.extras,
+            robot_maps=robot_maps and result.extras is not None,
+        )
         stdout.print(f"wrote {gif}")
-
-
-def table_title(sub: Submission, key: EpisodeKey) -> str:
-    return f"{sub.manifest.name}: {key.split} map {key.map_index}, start {START_CORNERS[key.start]}"
 
 
 def _fmt(value: object) -> str:

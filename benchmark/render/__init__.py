@@ -1,7 +1,9 @@
 """Figures of maps and episodes (PNG and GIF), apart from the dynamics.
 
-Built on the simulator's maps and trajectories; used by the command line, the leaderboard and
-the dataset sheets. Never imported by the simulator or the harness.
+Built on the simulator's maps, trajectories and figure extras (goals, messages, each robot's map
+per step); used by the command line, the leaderboard and the dataset sheets. Drawing primitives
+(``draw``, ``marks``) are kept apart from the layouts (``png``; ``gif`` with ``replay_parts`` and
+``gif_file``; ``maps``). Never imported by the simulator or the harness.
 """
 
 from benchmark.render.draw import robot_colour
@@ -9,8 +11,10 @@ from benchmark.render.gif import frame_steps, save_episode_gif
 from benchmark.render.maps import save_map_png, save_map_sheet
 from benchmark.render.png import save_episode_png
 from benchmark.render.sight import first_seen_steps
+from benchmark.render.titles import EpisodeLabel
 
 __all__ = [
+    "EpisodeLabel",
     "first_seen_steps",
     "frame_steps",
     "robot_colour",

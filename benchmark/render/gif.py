@@ -1,11 +1,11 @@
-"""The episode replay: animated GIF frames of positions, trails, links and known area, drawn by
-blitting, then indexed to one shared palette with pillow."""
+"""The episode replay: animated GIF frames of positions, trails, links, known area and frontiers,
+with goals, messages and each robot's own map when the episode's extras were recorded, drawn by
+blitting, then indexed to one shared palette with pillow (:mod:`benchmark.render.gif_file`)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from itertools import zip_longest
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +18,6 @@ from matplotlib.image import AxesImage
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.text import Text
-from PIL import Image
 
 from benchmark.api.protocol import Rules
 from benchmark.render.draw import (
@@ -33,19 +32,30 @@ from benchmark.render.draw import (
     figure_style,
     jitter,
     legend_columns,
+    literal_title,
     map_axes,
     new_figure,
-    rgba,
     robot_colour,
     shades_for,
 )
+from benchmark.render.gif_file import write_gif
+from benchmark.render.marks import (
+    FRONTIER,
+    check_extras,
+    frontier_cells,
+    frontier_handle,
+    goal_handle,
+    message_handle,
+    union_map,
+    with_frontiers,
+)
+from benchmark.render.replay_parts import DASHED, RobotPanel, TeamMarks
 from benchmark.render.sight import first_seen_steps
+from benchmark.sim.extras import EpisodeExtras
 from benchmark.sim.trajectory import Trajectory
 
 _MAP_IN = 4.2
-"""Width of the map, in inches."""
-_DASHED = (0, (2, 1.5))
-"""Line style of a link whose exchange failed."""
+"""Width of the team's map, in inches."""
 
 
 def frame_steps(n_steps: int, max_frames: int) -> np.ndarray:
@@ -67,36 +77,54 @@ def save_episode_gif(
     fps: int = 8,
     max_frames: int = 150,
     known_frames: np.ndarray | None = None,
+    *,
+    title: str | None = None,
+    extras: EpisodeExtras | None = None,
+    robot_maps: bool = False,
+    frontiers: bool = True,
 ) -> None:
-    """An animated replay: positions, trails, in-range links and the team's known area.
+    """An animated replay: positions, trails, in-range links, the team's known area and its
+    frontier cells (``frontiers``), under ``title`` (e.g. :meth:`EpisodeLabel.text`).
 
     Frames are ``max_frames`` steps at most, evenly spread, the last step always included (it is
     held a little longer). Links are drawn between robots in communication range, solid when their
-    exchange succeeded and dashed when it did not. The title gives the step and the exact coverage.
+    exchange succeeded and dashed when it did not. Each frame's heading gives the step and the
+    exact coverage. Links, goals and messages are those of the frame's own step.
 
-    The known area is ``known_frames`` (bool[S, H, W], the team's known cells after each step)
-    when given; otherwise approximate known area: scan failures not shown (line of sight re-run
-    from the recorded positions with :func:`first_seen_steps`).
+    The known area is ``known_frames`` (bool[S, H, W], the team's known cells after each step),
+    else the union of the robots' maps in ``extras``; otherwise approximate known area: scan
+    failures not shown (line of sight re-run from the recorded positions with
+    :func:`first_seen_steps`). ``extras`` adds each robot's goal (a cross and a dotted line) and
+    every message (an arrowhead from sender to receiver in the sender's colour); with
+    ``robot_maps`` a small panel per robot shows its own map, frontiers and goal in every frame.
     """
     grid = np.asarray(grid)
     check_episode(grid, traj)
+    check_extras(grid, traj, extras)
     if fps < 1:
         raise ValueError(f"fps must be at least 1, got {fps}")
-    known_at = _known_area(grid, traj, known_frames)
+    if robot_maps and extras is None:
+        raise ValueError("robot_maps needs the episode's extras (each robot's map per step)")
+    known_at = _known_area(grid, traj, known_frames, extras)
     chosen = frame_steps(len(traj.known), max_frames)
     n = traj.n_robots
     shades = shades_for(grid, under_paths=True)
+    look = _Look(shades, frontiers, title, extras, robot_maps)
     with figure_style():
-        replay = _Replay.draw(grid, traj, shades)
+        replay = _Replay.draw(grid, traj, look)
         frames = [replay.frame(int(t), known_at(int(t))) for t in chosen]
     exact = ("#FFFFFF", "#000000", *shades, *ROBOT_COLOURS[:n], LINK_OK, LINK_DOWN, GRID_LINE)
-    _write_gif(frames, path, fps, exact)
+    write_gif(frames, path, fps, (*exact, FRONTIER) if frontiers else exact)
 
 
 def _known_area(
-    grid: np.ndarray, traj: Trajectory, known_frames: np.ndarray | None
+    grid: np.ndarray,
+    traj: Trajectory,
+    known_frames: np.ndarray | None,
+    extras: EpisodeExtras | None,
 ) -> Callable[[int], np.ndarray]:
-    """bool[H, W] for a step: the team's known cells after it, given or re-run from positions."""
+    """bool[H, W] for a step: the team's known cells after it, given, from the robots' maps, or
+    re-run from positions."""
     h, w = grid.shape
     n_steps = len(traj.known)
     if known_frames is not None:
@@ -106,6 +134,11 @@ def _known_area(
 
         def known_at(t: int) -> np.ndarray:
             return given[t]
+    elif extras is not None:
+        first = extras.first_known
+
+        def known_at(t: int) -> np.ndarray:
+            return np.asarray(((first >= 0) & (first <= t)).any(axis=0))
     else:
         seen = first_seen_steps(grid, traj.positions)
 
@@ -115,13 +148,24 @@ def _known_area(
     return known_at
 
 
+@dataclass(frozen=True)
+class _Look:
+    """What the replay shows besides positions, trails and links."""
+
+    shades: tuple[str, ...]
+    frontiers: bool
+    title: str | None
+    extras: EpisodeExtras | None
+    robot_maps: bool
+
+
 @dataclass
 class _Replay:
     """The replay's figure, drawn once, and the artists each frame redraws over its background."""
 
     grid: np.ndarray
     traj: Trajectory
-    shades: tuple[str, ...]
+    look: _Look
     pos: np.ndarray
     """float[S, N, 2]: the positions, each robot shifted by its jitter."""
     coverage: np.ndarray
@@ -130,38 +174,47 @@ class _Replay:
     canvas: FigureCanvasAgg
     background: Any
     image: AxesImage
-    lines: _Lines
+    lines: TeamMarks
+    panels: list[RobotPanel]
     title: Text
     moving: list[Artist]
 
     @classmethod
-    def draw(cls, grid: np.ndarray, traj: Trajectory, shades: tuple[str, ...]) -> _Replay:
+    def draw(cls, grid: np.ndarray, traj: Trajectory, look: _Look) -> _Replay:
         """Draw what stays fixed once, fix the layout and save the background for blitting."""
         h, w = grid.shape
         n = traj.n_robots
         pairs = Rules(n_robots=n).pairs
-        fig = new_figure(_MAP_IN + 0.7, _MAP_IN * h / w + 1.35, dpi=GIF_DPI)
-        ax = fig.add_subplot()
-        image = map_axes(ax, grid, cell_image(grid, np.zeros((h, w), dtype=bool), shades))
-        lines = _Lines.draw(ax, n, len(pairs), cell_points(grid, _MAP_IN))
-        _legend(ax, n, shades)
+        fig, ax, panel_axes = _layout(h, w, n, n if look.robot_maps else 0, look.title is not None)
+        image = map_axes(ax, grid, cell_image(grid, np.zeros((h, w), dtype=bool), look.shades))
+        lines = TeamMarks.draw(
+            ax, n, len(pairs), cell_points(grid, _MAP_IN), look.extras is not None
+        )
+        cell_pt = cell_points(grid, _MAP_IN / max(n, 1))
+        panels = [
+            RobotPanel.draw(a, grid, i, cell_pt, look.shades) for i, a in enumerate(panel_axes)
+        ]
+        _legend(ax, n, look)
         title = ax.set_title(" ", parse_math=False)
+        if look.title is not None:
+            literal_title(fig, look.title, fontsize=10)
         canvas = fig.canvas
         assert isinstance(canvas, FigureCanvasAgg)
         canvas.draw()  # fixes the constrained layout once, for every frame
         fig.set_layout_engine("none")
         # Blitting: what changes is redrawn over a saved background, the axes' ticks and the
-        # legend are drawn once. The spines go over the map again, as in a full draw.
-        grid_lines = list(ax.collections)
-        moving = [image, *grid_lines, *lines.trails, *lines.links, *lines.dots]
-        moving += [*ax.spines.values(), title]
+        # legend are drawn once. Grid lines and spines go over the maps again, as in a full draw.
+        moving: list[Artist] = [image, *ax.collections, *lines.artists(), *ax.spines.values()]
+        for panel in panels:
+            moving += panel.artists()
+        moving.append(title)
         for artist in moving:
             artist.set_animated(True)
         canvas.draw()
         return cls(
             grid=grid,
             traj=traj,
-            shades=shades,
+            look=look,
             pos=traj.positions.astype(float) + jitter(n)[None],
             coverage=100.0 * traj.known / max(traj.n_explorable, 1),
             pairs=pairs,
@@ -170,29 +223,25 @@ class _Replay:
             background=canvas.copy_from_bbox(fig.bbox),
             image=image,
             lines=lines,
+            panels=panels,
             title=title,
             moving=moving,
         )
 
     def frame(self, t: int, known: np.ndarray) -> np.ndarray:
         """uint8[H, W, 3]: the replay at step ``t``, the team knowing ``known``."""
-        pos, traj, lines = self.pos, self.traj, self.lines
-        self.image.set_data(cell_image(self.grid, known, self.shades))
-        for i in range(traj.n_robots):
-            lines.trails[i].set_data(pos[: t + 1, i, 1], pos[: t + 1, i, 0])
-            lines.dots[i].set_data(pos[t : t + 1, i, 1], pos[t : t + 1, i, 0])
-        in_range = int(traj.in_range[t])
-        exchanged = int(traj.exchanged[t])
-        for p, (i, j) in enumerate(self.pairs):
-            line = lines.links[p]
-            if (in_range >> p) & 1:
-                line.set_data([pos[t, i, 1], pos[t, j, 1]], [pos[t, i, 0], pos[t, j, 0]])
-                ok = bool((exchanged >> p) & 1)
-                line.set_color(LINK_OK if ok else LINK_DOWN)
-                line.set_linestyle("-" if ok else _DASHED)
-            else:
-                line.set_data([], [])
-        n_steps = len(traj.known)
+        grid, look = self.grid, self.look
+        image = cell_image(grid, known, look.shades)
+        if look.frontiers:
+            image = with_frontiers(image, frontier_cells(union_map(grid, known)))
+        self.image.set_data(image)
+        self.lines.show(t, self.pos, self.traj, self.pairs, look.extras)
+        if self.panels:
+            assert look.extras is not None
+            maps = look.extras.robot_maps(grid, t)
+            for panel in self.panels:
+                panel.show(t, maps[panel.robot], self.traj, look.extras, look.frontiers)
+        n_steps = len(self.traj.known)
         self.title.set_text(f"step {t} / {n_steps - 1}    coverage {self.coverage[t]:.1f}%")
         self.canvas.restore_region(self.background)
         for artist in self.moving:
@@ -201,41 +250,34 @@ class _Replay:
         return rgb.copy()
 
 
-@dataclass
-class _Lines:
-    """The replay's moving lines: a link per pair, a trail and a dot per robot."""
-
-    links: list[Line2D]
-    trails: list[Line2D]
-    dots: list[Line2D]
-
-    @classmethod
-    def draw(cls, ax: Axes, n: int, n_pairs: int, cell_pt: float) -> _Lines:
-        lw = float(np.clip(cell_pt * 0.11, 0.7, 1.6))
-        ms = float(np.clip(cell_pt * 0.6, 7.0, 9.0))
-        links = [ax.plot([], [], color=LINK_OK, linewidth=1.3, zorder=4)[0] for _ in range(n_pairs)]
-        trails, dots = [], []
-        for i in range(n):
-            colour = robot_colour(i)
-            trails.append(ax.plot([], [], color=colour, linewidth=lw, alpha=0.8, zorder=3)[0])
-            dots.append(
-                ax.plot(
-                    [],
-                    [],
-                    marker="o",
-                    markersize=ms,
-                    color=colour,
-                    markeredgecolor="black",
-                    markeredgewidth=0.8,
-                    linestyle="none",
-                    zorder=5,
-                )[0]
-            )
-        return cls(links, trails, dots)
+def _layout(h: int, w: int, n: int, n_panels: int, titled: bool) -> tuple[Figure, Axes, list[Axes]]:
+    """The figure, the team's map and, if asked, a column (two past four) of per-robot panels."""
+    map_h = _MAP_IN * h / w
+    legend_rows = max(n, 3)
+    fig_h = map_h + 0.95 + 0.2 * legend_rows + (0.4 if titled else 0.0)
+    if not n_panels:
+        fig = new_figure(_MAP_IN + 0.7, fig_h, dpi=GIF_DPI)
+        return fig, fig.add_subplot(), []
+    cols = 1 if n_panels <= 4 else 2
+    rows = -(-n_panels // cols)
+    side = (map_h - 0.25 * rows) / rows * w / h  # each panel's width, its title above it
+    fig = new_figure(_MAP_IN + 0.7 + cols * (side + 0.15), fig_h, dpi=GIF_DPI)
+    # Subfigures lay out apart: the team's map and its legend as without panels.
+    subs = fig.subfigures(
+        1, 2, squeeze=False, width_ratios=(_MAP_IN + 0.7, cols * (side + 0.15)), wspace=0.0
+    )
+    assert isinstance(subs, np.ndarray)
+    left, right = subs[0, 0], subs[0, 1]
+    ax = left.add_subplot()
+    grid = right.subplots(rows, cols, squeeze=False)
+    panels = [grid[i % rows, i // rows] for i in range(n_panels)]
+    for extra in grid.ravel()[n_panels:]:
+        extra.set_visible(False)
+    return fig, ax, panels
 
 
-def _legend(ax: Axes, n: int, shades: tuple[str, ...]) -> None:
-    """Robots in one column, link styles and the unobserved shade beside them."""
+def _legend(ax: Axes, n: int, look: _Look) -> None:
+    """Robots in one column, then link styles, cell shades and marks in columns as tall."""
     robots = [
         Line2D(
             [],
@@ -248,14 +290,18 @@ def _legend(ax: Axes, n: int, shades: tuple[str, ...]) -> None:
         )
         for i in range(n)
     ]
-    others = [
+    others: list[Artist] = [
         Line2D([], [], color=LINK_OK, linewidth=1.3, label="link, exchanged"),
-        Line2D(
-            [], [], color=LINK_DOWN, linewidth=1.3, linestyle=_DASHED, label="link, no exchange"
-        ),
-        Patch(facecolor=shades[2], edgecolor="#777777", linewidth=0.5, label="unobserved"),
+        Line2D([], [], color=LINK_DOWN, linewidth=1.3, linestyle=DASHED, label="link, no exchange"),
+        Patch(facecolor=look.shades[2], edgecolor="#777777", linewidth=0.5, label="unobserved"),
     ]
-    columns = [[a for a in pair if a is not None] for pair in zip_longest(robots, others)]
+    if look.frontiers:
+        others.append(frontier_handle())
+    if look.extras is not None:
+        others += [goal_handle(), message_handle()]
+    height = max(n, 3)
+    columns: list[Sequence[Artist]] = [robots]
+    columns += [others[k : k + height] for k in range(0, len(others), height)]
     legend_columns(
         ax,
         columns,
@@ -264,60 +310,3 @@ def _legend(ax: Axes, n: int, shades: tuple[str, ...]) -> None:
         handlelength=1.6,
         columnspacing=0.9,
     )
-
-
-def _write_gif(frames: list[np.ndarray], path: Path, fps: int, exact: Sequence[str]) -> None:
-    """The frames as one GIF on one palette, ``fps`` a second, the last frame held longer."""
-    indexed = _indexed(frames, _palette(frames, exact))
-    delay = round(1000 / fps)
-    durations = [delay] * len(indexed)
-    durations[-1] = max(delay, 1500)
-    indexed[0].save(
-        path,
-        format="GIF",
-        save_all=True,
-        append_images=indexed[1:],
-        duration=durations,
-        loop=0,
-        optimize=False,
-    )
-
-
-def _palette(frames: list[np.ndarray], exact: Sequence[str], colours: int = 128) -> np.ndarray:
-    """uint8[K, 3]: one palette for every frame, the ``exact`` colours first.
-
-    The rest is adapted to the first, middle and last frames, for the blends that antialiasing
-    makes at edges; flat areas (cells, background, markers) keep their exact colour.
-    """
-    picks = np.concatenate([frames[0], frames[len(frames) // 2], frames[-1]], axis=0)
-    adaptive = Image.fromarray(picks).quantize(colors=colours, method=Image.Quantize.MEDIANCUT)
-    learned = np.array(adaptive.getpalette() or [], dtype=np.uint8)[: 3 * colours].reshape(-1, 3)
-    fixed = rgba(tuple(dict.fromkeys(exact)))[:, :3]
-    return np.concatenate([fixed, learned])[:256]
-
-
-def _indexed(frames: list[np.ndarray], palette: np.ndarray) -> list[Image.Image]:
-    """Each RGB frame as a palette image, every pixel mapped to its nearest palette colour.
-
-    Nearest is exact (pillow's own mapping looks colours up at reduced precision, which turns
-    white into a near-white): each distinct colour is matched once and kept in a lookup table.
-    """
-    lut = np.full(1 << 24, -1, dtype=np.int16)
-    pal = palette.astype(np.int32)
-    flat_palette = palette.tobytes()
-    out = []
-    for rgb in frames:
-        h, w = rgb.shape[:2]
-        c = rgb.astype(np.int32)
-        key = (c[..., 0] << 16) | (c[..., 1] << 8) | c[..., 2]
-        idx = lut[key]
-        if (idx < 0).any():
-            new = np.unique(key[idx < 0])
-            cols = np.stack([new >> 16, (new >> 8) & 255, new & 255], axis=1)
-            d = ((cols[:, None, :] - pal[None, :, :]) ** 2).sum(axis=-1)
-            lut[new] = d.argmin(axis=1)
-            idx = lut[key]
-        im = Image.frombytes("P", (w, h), idx.astype(np.uint8).tobytes())
-        im.putpalette(flat_palette)
-        out.append(im)
-    return out

@@ -21,6 +21,7 @@ from benchmark.api.policy import (
     encode_message,
 )
 from benchmark.api.protocol import Condition, Rules
+from benchmark.sim.extras import EpisodeExtras
 from benchmark.sim.schedule import FailureSchedule, make_schedule
 from benchmark.sim.trajectory import Trajectory
 from benchmark.sim.watchdog import DecisionTimeout, DecisionTimer
@@ -71,6 +72,8 @@ class EpisodeResult:
     """With ``record_maps``: every robot's own map at the end, int8[N, H, W]."""
     known_frames: np.ndarray | None = None
     """With ``record_maps``: the team's known cells after each step, bool[S, H, W]."""
+    extras: EpisodeExtras | None = None
+    """With ``record_maps``: goals, messages and every robot's map per step, for figures."""
 
 
 def make_world(spec: EpisodeSpec, record_maps: bool = False) -> World:
@@ -81,7 +84,7 @@ def finish(world: World, error: str | None, record_maps: bool) -> EpisodeResult:
     if not record_maps:
         return EpisodeResult(world.trajectory(), error)
     maps, known = world.replay_maps()
-    return EpisodeResult(world.trajectory(), error, maps, known)
+    return EpisodeResult(world.trajectory(), error, maps, known, world.replay_extras())
 
 
 def robot_contexts(spec: EpisodeSpec) -> list[RobotContext]:
@@ -188,7 +191,8 @@ def run_episode(
 ) -> EpisodeResult:
     """Play one episode in-process; a policy that breaks the interface ends it with an error.
 
-    ``record_maps`` also returns the robots' final maps and the team's known area per step;
+    ``record_maps`` also returns the robots' final maps, the team's known area per step and the
+    :class:`~benchmark.sim.extras.EpisodeExtras` (goals, messages, each robot's map per step);
     ``timer`` (entered by the caller) bounds every decision.
     """
     world = make_world(spec, record_maps)

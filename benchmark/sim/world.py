@@ -19,6 +19,7 @@ from benchmark.api.geometry import offsets, sight_table
 from benchmark.api.policy import Action, Cell, Observation
 from benchmark.api.protocol import Rules
 from benchmark.sim import kernels
+from benchmark.sim.extras import EpisodeExtras, ExtrasRecorder
 from benchmark.sim.maps import UNKNOWN, check_map, explorable_mask
 from benchmark.sim.schedule import FailureSchedule
 from benchmark.sim.trajectory import Trajectory
@@ -59,7 +60,8 @@ class World:
         record_known: bool = False,
     ) -> None:
         """``sight`` may pass a precomputed :func:`sight_table` of ``grid`` (it is per map);
-        ``record_known`` keeps the team's known cells after every step, for replays."""
+        ``record_known`` keeps the team's known cells after every step and the extras of
+        :mod:`benchmark.sim.extras` (goals, messages, every robot's map), for pictures."""
         _check_inputs(grid, starts, rules, schedule)
         self.rules = rules
         self.shape: tuple[int, int] = (int(grid.shape[0]), int(grid.shape[1]))
@@ -113,6 +115,7 @@ class World:
         self._rec_unreachable = np.zeros((t, n), dtype=np.bool_)
         self._rec_messages = np.zeros(t, dtype=np.int32)
         self._rec_team_known = np.zeros((t, h * w), dtype=np.bool_) if record_known else None
+        self._rec_extras = ExtrasRecorder(n, t, (h, w)) if record_known else None
 
     # -------------------------------------------------------------------------------- queries
 
@@ -152,6 +155,11 @@ class World:
         if self._rec_team_known is None:
             return maps, None
         return maps, self._rec_team_known[: self.step + 1].reshape(-1, *self.shape).copy()
+
+    def replay_extras(self) -> EpisodeExtras | None:
+        """For pictures after the episode: goals, messages and every robot's map per step, if
+        recorded (copies; never for policies)."""
+        return None if self._rec_extras is None else self._rec_extras.extras(self.step + 1)
 
     def positions(self) -> np.ndarray:
         """int64[N, 2]: every robot's cell now (a copy); cheaper than a whole trajectory."""
@@ -201,6 +209,8 @@ class World:
             self._unreachable[i] = bool(m < 0)
             moves[i] = max(m, 0)
         self._rec_unreachable[t] = self._unreachable
+        if self._rec_extras is not None:
+            self._rec_extras.actions(t, actions)
         s = self._schedule
         kernels.apply_moves(
             self._truth, h, w, self._pos, moves, s.act_fail[t], s.act_choice[t],
@@ -232,6 +242,8 @@ class World:
         self._rec_failed[t] = failed
         if self._rec_team_known is not None:
             self._rec_team_known[t] = self._team_known
+        if self._rec_extras is not None:
+            self._rec_extras.after_exchange(t, self._maps, self._inbox)
 
     def _deliver(self, exchanged: int, messages: Sequence[str | None]) -> None:
         n = self.rules.n_robots
