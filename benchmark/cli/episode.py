@@ -167,6 +167,9 @@ def _draw(
     """Write the PNG and the GIF replay that were asked for, titled with the episode's label."""
     from benchmark import render
 
+    for path in (png, gif):
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)  # --png out/x.png on a fresh clone
     if png is not None:
         render.save_episode_png(
             spec.grid,
