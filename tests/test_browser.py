@@ -185,3 +185,89 @@ def test_clicking_a_header_sorts_the_table(chromium: str, scores: Scores, tmp_pa
 def _objective(scores: Scores, name: str) -> float:
     entry = next(e for e in scores.entries if e.name == name)
     return entry.conditions[0].metrics["objective"].estimate.mean
+
+
+LAYOUT = """
+(function () {
+  "use strict";
+  var root = document.documentElement;
+  var out = {scrollWidth: root.scrollWidth, clientWidth: root.clientWidth, clipped: []};
+  Array.prototype.forEach.call(document.querySelectorAll("div.svg"), function (div) {
+    var svg = div.querySelector("svg");
+    var box = svg.getBoundingClientRect();
+    var parts = svg.querySelectorAll('g[id^="legend"], g[id^="text_"]');
+    Array.prototype.forEach.call(parts, function (g) {
+      var r = g.getBoundingClientRect();
+      if (r.width === 0 && r.height === 0) { return; }
+      if (r.left < box.left - 1 || r.right > box.right + 1 || r.top < box.top - 1 ||
+          r.bottom > box.bottom + 1) {
+        out.clipped.push(div.getAttribute("data-file") + " " + g.id);
+      }
+    });
+  });
+  out.wide = [];
+  Array.prototype.forEach.call(document.querySelectorAll("main *"), function (el) {
+    var r = el.getBoundingClientRect();
+    var sideways = el.scrollWidth > el.clientWidth + 1 &&
+      /(auto|scroll)/.test(getComputedStyle(el).overflowX);
+    if (r.right > root.clientWidth + 1 || sideways) {
+      out.wide.push(el.tagName + (el.id ? "#" + el.id : "") + "." + el.className);
+    }
+  });
+  var first = document.querySelector("main section, main table");
+  out.first = first ? first.id : "";
+  var pre = document.createElement("pre");
+  pre.id = "harness-result";
+  pre.textContent = JSON.stringify(out);
+  document.body.appendChild(pre);
+})();
+"""
+
+
+def run_layout(chromium: str, page: Path, tmp_path: Path, width: int = 1280) -> dict:
+    """Open a copy of ``page`` with the layout harness at ``width`` px; its findings."""
+    harness = page.parent / f"layout-{page.name}"
+    (page.parent / "static" / "layout.js").write_text(LAYOUT, encoding="utf-8")
+    tag = '<script src="static/sort.js"></script>'
+    text = page.read_text(encoding="utf-8")
+    harness.write_text(text.replace(tag, tag + '\n<script src="static/layout.js"></script>'),
+                       encoding="utf-8")  # fmt: skip
+    try:
+        result = open_page(chromium, tmp_path / "profile", harness.as_uri(), "--dump-dom",
+                           f"--window-size={width},900")  # fmt: skip
+    finally:
+        harness.unlink()
+    found = re.search(r'<pre id="harness-result">(.*?)</pre>', result.stdout, flags=re.S)
+    assert found, "the layout harness did not run"
+    return json.loads(found.group(1).replace("&quot;", '"').replace("&amp;", "&"))
+
+
+def test_no_page_scrolls_sideways_at_1280_px_and_the_overview_is_first(
+    chromium: str, site: Path, scores: Scores, tmp_path: Path
+) -> None:
+    for page in ("index.html", "protocol.html", method_page(scores.entries[0].name)):
+        out = run_layout(chromium, site / page, tmp_path)
+        assert out["scrollWidth"] <= out["clientWidth"], (page, out)
+        assert out["wide"] == [], (page, out["wide"][:5])
+        if page == "index.html":
+            assert out["first"] == "overview", out
+
+
+def test_no_figure_clips_its_legend_or_a_title(chromium: str, site: Path, tmp_path: Path) -> None:
+    """Every SVG of the site, inline in one page: each legend and text box inside its viewBox."""
+    parts = []
+    for svg in sorted((site / "plots").glob("*.svg")):
+        body = svg.read_text(encoding="utf-8")
+        body = body[body.index("<svg") :]
+        parts.append(f'<div class="svg" data-file="{svg.name}">{body}</div>')
+    page = site / "svgs.html"
+    page.write_text(
+        '<!DOCTYPE html><html><head><meta charset="utf-8"><title>svgs</title></head><body>'
+        + "\n".join(parts) + '\n<script src="static/sort.js"></script></body></html>',
+        encoding="utf-8",
+    )  # fmt: skip
+    try:
+        out = run_layout(chromium, page, tmp_path, width=1400)
+    finally:
+        page.unlink()
+    assert len(parts) >= 5 and out["clipped"] == [], out["clipped"]

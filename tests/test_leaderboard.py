@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+import hashlib
 import json
 import re
 import shutil
@@ -13,6 +15,7 @@ from urllib.parse import unquote, urlsplit
 import numpy as np
 import pytest
 import typer
+from matplotlib.figure import Figure
 from typer.testing import CliRunner
 
 from benchmark import PACKAGE_ROOT
@@ -21,7 +24,7 @@ from benchmark.dataset import load_dataset
 from benchmark.harness.records import PROVENANCE_FILE
 from benchmark.harness.runner import default_options, run_submission
 from benchmark.harness.submission import code_digest, read_manifest
-from benchmark.leaderboard import build, build_from_scores
+from benchmark.leaderboard import build, build_from_scores, plot_style, plots
 from benchmark.leaderboard import builder as leaderboard_builder
 from benchmark.leaderboard.builder import (
     COLUMNS,
@@ -33,7 +36,11 @@ from benchmark.leaderboard.builder import (
     slug,
     sorted_page,
 )
+from benchmark.leaderboard.csv_tables import _text as csv_text
 from benchmark.leaderboard.markdown import render as render_markdown
+from benchmark.leaderboard.plot_style import BASELINE_COLOURS, OTHER_COLOURS, method_styles
+from benchmark.leaderboard.readmes import readme_page
+from benchmark.scoring.letters import compact_letters
 from benchmark.scoring.scores import Refusal, Scores, read_scores, score, write_scores
 from benchmark.sim.trajectory import Trajectory
 
@@ -491,3 +498,209 @@ def test_a_method_trained_per_track_shows_each_tracks_training_split(
     assert '<th scope="row">trained</th><td>yes, per track (below)</td>' in text
     for split in ("usar-v1/train", "floorplan-v1/train"):
         assert f'<th scope="row">trained on</th><td>{split}</td>' in text
+
+
+# ----------------------------------------------------------------- reading it as a researcher
+
+
+def test_compact_letters_do_not_chain() -> None:
+    """a ~ b and b ~ c but a differs from c: a "a", b "ab", c "b", not one shared rank."""
+    pairs = {frozenset(("a", "c"))}
+    assert compact_letters(["a", "b", "c"], pairs) == {"a": ("a",), "b": ("a", "b"), "c": ("b",)}
+    assert compact_letters(["a", "b"], set()) == {"a": ("a",), "b": ("a",)}
+    every = {frozenset(p) for p in (("a", "b"), ("a", "c"), ("b", "c"))}
+    assert compact_letters(["a", "b", "c"], every) == {"a": ("a",), "b": ("b",), "c": ("c",)}
+    # Each pair shares a letter exactly when it is not in the set, whatever the set.
+    rng = np.random.default_rng(3)
+    names = [f"m{i}" for i in range(7)]
+    for _ in range(30):
+        different = {frozenset((a, b)) for i, a in enumerate(names) for b in names[i + 1 :]
+                     if rng.random() < 0.5}  # fmt: skip
+        letters = compact_letters(names, different)
+        for i, a in enumerate(names):
+            for b in names[i + 1 :]:
+                shared = bool(set(letters[a]) & set(letters[b]))
+                assert shared == (frozenset((a, b)) not in different), (a, b, different)
+
+
+def test_rank_cells_show_letters_from_every_pair(site: Path, scores: Scores) -> None:
+    text = (site / "index.html").read_text(encoding="utf-8")
+    assert not re.search(r'<td class="rank"[^>]*>=', text)  # no "=" ranks
+    for ranking in scores.rankings:
+        table = re.search(rf'<table class="ranking" id="{slug(ranking.dataset)}--'
+                          rf'{slug(ranking.condition)}".*?</table>', text, flags=re.S)  # fmt: skip
+        assert table
+        letters = re.findall(r'<span class="letters"[^>]*>([a-z]+)</span>', table.group(0))
+        assert len(letters) == len(ranking.rows) and letters[0] == "a"
+        walk = next(e for e in scores.entries if e.name == "random_walk")
+        cond = next(c for c in walk.conditions if c.condition == ranking.condition)
+        apart = cond.metrics["steps"].vs_reference.distinguishable  # the only pair here
+        assert (letters[0] != letters[1]) == apart
+
+
+def test_a_method_added_changes_no_colour() -> None:
+    bundled = sorted(BASELINE_COLOURS)
+    before = method_styles([*bundled, "alpha_method", "zeta"])
+    after = method_styles([*bundled, "alpha_method", "zeta", "aaa_new", "b"])
+    assert all(before[n].colour == after[n].colour for n in before)
+    assert before["nearest_frontier"].colour == BASELINE_COLOURS["nearest_frontier"] == "#0072B2"
+    assert len({BASELINE_COLOURS[n] for n in bundled}) == len(bundled)  # none shares a colour
+    digest = hashlib.sha256(b"zeta").digest()
+    assert after["zeta"].colour == OTHER_COLOURS[digest[0] % len(OTHER_COLOURS)]
+    assert not set(OTHER_COLOURS) & set(BASELINE_COLOURS.values())
+    # Within one site no two methods share both colour and line style, or colour and marker.
+    many = method_styles([*bundled, *(f"method_{i}" for i in range(30))])
+    looks = [(s.colour, repr(s.linestyle)) for s in many.values()]
+    assert len(set(looks)) == len(looks)
+    assert len({(s.colour, s.marker) for s in many.values()}) == len(many)
+
+
+def test_overview_comes_first_and_every_track_is_there(site: Path, scores: Scores) -> None:
+    text = (site / "index.html").read_text(encoding="utf-8")
+    tracks = [text.index(f'id="{t}--overview"') for t in ("usar-v1", "floorplan-v1", "large-v1")]
+    assert tracks == sorted(tracks)
+    assert tracks[-1] < text.index('class="ranking"') and tracks[0] < text.index("<figure")
+    assert "No record of large-v1 is committed" in text and "docs/datasets.md" in text
+    assert "Overall rank: the mean over the track" in text
+    overview = read_page(site / "index.html")
+    rows = [a["data-method"] for tag, a in overview.elements
+            if tag == "tr" and "data-method" in a]  # fmt: skip
+    assert rows[:2] == ["nearest_frontier", "random_walk"]  # the overview's rows come first
+    # random walk needs significantly more steps in every usar-v1 condition: marked worse.
+    usar = re.search(r'id="usar-v1--overview-table".*?</table>', text, flags=re.S)
+    assert usar and usar.group(0).count('class="num worse') == 4
+
+
+def test_claims_are_measured_from_the_scores(scores: Scores, inputs: tuple[Path, Path],
+                                             tmp_path: Path) -> None:  # fmt: skip
+    """With random walk's scores under dme_drl's name, the thesis' claim is answered from them."""
+    renamed = [e.model_copy(update={"name": "dme_drl"}) if e.name == "random_walk" else e
+               for e in scores.entries]  # fmt: skip
+    rankings = [
+        rk.model_copy(
+            update={
+                "rows": [
+                    r.model_copy(update={"name": "dme_drl"}) if r.name == "random_walk" else r
+                    for r in rk.rows
+                ]
+            }
+        )
+        for rk in scores.rankings
+    ]
+    forged = scores.model_copy(update={"entries": renamed, "rankings": rankings})
+    site = build_from_scores(forged, tmp_path / "site", inputs[1]).parent
+    text = (site / "index.html").read_text(encoding="utf-8")
+    claim = re.search(r'id="claim-thesis".*?</article>', text, flags=re.S)
+    assert claim
+    walk = next(e for e in renamed if e.name == "dme_drl")
+    vs = walk.conditions[0].metrics["steps"].vs_reference
+    assert f"{100 * vs.relative:+.1f} %" in claim.group(0)
+    assert f"{abs(100 * vs.relative):.0f} % behind nearest_frontier" in claim.group(0)
+    assert "No answer: no scored record of dme_drl on floorplan-v1" in text
+    rows = list(csv.DictReader((site / "csv" / "claims.csv").open(encoding="utf-8")))
+    assert [r["condition"] for r in rows] == ["comm-100", "comm-80", "comm-50", "comm-0"]
+
+
+def test_every_table_has_its_csv(site: Path, scores: Scores) -> None:
+    for path in pages(site):
+        page = read_page(path)
+        tables = sum(tag == "table" and "fields" not in a.get("class", "")
+                     for tag, a in page.elements)  # fmt: skip
+        links = [a["href"] for tag, a in page.elements if tag == "a" and
+                 a.get("href", "").endswith(".csv")]  # fmt: skip
+        assert len(links) >= tables - page_tables_without_csv(path), path.name
+        for link in links:
+            assert (site / link).is_file(), link
+    ranking = scores.rankings[0]
+    rows = list(csv.DictReader((site / "csv" / f"usar-v1--{ranking.condition}.csv").open()))
+    assert [r["method"] for r in rows] == [r.name for r in ranking.rows]
+    assert float(rows[0]["steps_mean"]) == ranking.rows[0].mean
+    assert csv_text("=1+1") == "'=1+1" and csv_text("-x") == "'-x" and csv_text(1.5) == "1.5"
+
+
+def page_tables_without_csv(path: Path) -> int:
+    """Tables that are not data: the protocol's own, and the held-out ones (their JSON file)."""
+    return 99 if path.name.startswith(("protocol", "readme")) else 0
+
+
+def test_the_protocol_page_gives_each_tracks_own_rules(site: Path) -> None:
+    text = (site / "protocol.html").read_text(encoding="utf-8")
+    section = re.search(r'<section id="tracks">.*?</section>', text, flags=re.S)
+    assert section
+    for track, t_max in (("usar-v1", 300), ("floorplan-v1", 1000), ("large-v1", 30000)):
+        row = re.search(rf"<code>{track}</code>.*?</tr>", section.group(0), flags=re.S)
+        assert row and f'<td class="num">{t_max}</td>' in row.group(0), track
+
+
+def test_each_method_is_listed_once_and_links_its_readme(
+    scores: Scores, inputs: tuple[Path, Path], tmp_path: Path
+) -> None:
+    copies = [e.model_copy(update={"dataset": "usar-v1-copy"}) for e in scores.entries]
+    rankings = [rk.model_copy(update={"dataset": "usar-v1-copy"}) for rk in scores.rankings]
+    both = scores.model_copy(update={"entries": [*scores.entries, *copies],
+                                     "rankings": [*scores.rankings, *rankings]})  # fmt: skip
+    site = build_from_scores(both, tmp_path / "site", inputs[1]).parent
+    text = (site / "index.html").read_text(encoding="utf-8")
+    methods = re.search(r'<section id="methods">.*?</section>', text, flags=re.S)
+    assert methods and methods.group(0).count("<dt>") == 2
+    assert "on usar-v1 test, usar-v1-copy test" in methods.group(0)
+    nf = (site / method_page("nearest_frontier")).read_text(encoding="utf-8")
+    assert f'href="{readme_page("nearest_frontier")}"' in nf
+    assert (site / readme_page("nearest_frontier")).is_file()
+    check_links(site)
+
+
+def test_readme_images_only_from_inside_the_folder(tmp_path: Path) -> None:
+    seen: list[str] = []
+
+    def image(src: str) -> str | None:
+        seen.append(src)
+        return "plots/readme-x-1.png" if src == "curve.png" else None
+
+    doc = render_markdown("![a curve](curve.png) ![x](../secret.png) ![y](bad&quot;.png)",
+                          images=image)  # fmt: skip
+    html = str(doc.html)
+    assert '<img class="doc-image" src="plots/readme-x-1.png" alt="a curve">' in html
+    assert html.count("<img") == 1 and seen[:2] == ["curve.png", "../secret.png"]
+
+
+def captured_figures(monkeypatch: pytest.MonkeyPatch) -> list[Figure]:
+    """Every figure the plots save, kept (drawn) for the test to inspect."""
+    figures: list[Figure] = []
+    save = plot_style._save
+
+    def keep(fig: Figure, path: Path) -> tuple[float, float]:
+        size = save(fig, path)
+        figures.append(fig)
+        return size
+
+    monkeypatch.setattr(plots, "_save", keep)
+    return figures
+
+
+def test_figures_keep_legends_and_titles_inside_and_conditions_apart(
+    scores: Scores, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With an `ideal` condition beside comm-100 (both p_comm 0) and eight methods."""
+    figures = captured_figures(monkeypatch)
+    base = scores.entries[0]
+    ideal = base.conditions[0].model_copy(update={"condition": "ideal"})
+    entries = [base.model_copy(update={"name": name, "conditions": [ideal, *base.conditions]})
+               for name in BASELINE_COLOURS]  # fmt: skip
+    styles = method_styles(list(BASELINE_COLOURS))
+    plots.degradation(entries, styles, tmp_path / "d.svg")
+    plots.metric_bars(entries, ["steps", "distance"], styles, tmp_path / "b.svg")
+    plots.method_per_map(entries[0], styles[entries[0].name], tmp_path / "m.svg")
+    plots.method_coverage(entries[0], styles[entries[0].name], tmp_path / "c.svg")
+    plots.coverage_by_distance(entries, styles, tmp_path / "cd.svg")
+    ax = figures[0].axes[0]
+    assert len(set(ax.get_xticks())) == 5  # ideal and comm-100 apart
+    for fig in figures:
+        renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+        box = fig.bbox
+        parts = [*fig.legends, *(a.get_legend() for a in fig.axes if a.get_legend()),
+                 *(a.title for a in fig.axes)]  # fmt: skip
+        for part in parts:
+            extent = part.get_window_extent(renderer)
+            assert extent.x0 >= box.x0 - 1 and extent.x1 <= box.x1 + 1, part
+            assert extent.y0 >= box.y0 - 1 and extent.y1 <= box.y1 + 1, part

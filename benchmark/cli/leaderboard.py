@@ -37,7 +37,10 @@ def build(
         Path | None,
         typer.Option(help="Site folder, replaced whole (default: leaderboard/site)."),
     ] = None,
-    replays: Annotated[int, typer.Option(min=0, help="Replay GIFs per method.")] = 2,
+    replays: Annotated[
+        int,
+        typer.Option(min=0, help="Replay GIFs per method and track (on request: slow, large)."),
+    ] = 0,
     isolated: Annotated[
         bool,
         typer.Option(

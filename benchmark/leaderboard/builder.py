@@ -2,13 +2,18 @@
 
 The site opens from disk (``file://``), needs no server and loads nothing from the network:
 
-- ``index.html``: per dataset and condition, the ranking of :attr:`Scores.rankings` with every
-  headline metric and its interval, and the comparison figures. A click on a column header sorts
-  the table (``static/sort.js``); without JavaScript the same header is a plain link to a copy of
-  the page sorted by that column, ``index-by-<column>.html``.
+- ``index.html``: first, per track (usar-v1 first), the overview of
+  :mod:`benchmark.leaderboard.overview` (method x condition, significance against the reference,
+  overall rank) and the claims panel (:mod:`benchmark.leaderboard.claims`); then per dataset and
+  condition the ranking of :attr:`Scores.rankings` with its compact letters, every headline metric
+  and its interval, and the comparison figures. A click on a column header sorts the table
+  (``static/sort.js``); without JavaScript the same header is a plain link to a copy of the page
+  sorted by that column, ``index-by-<column>.html``. Every table has its CSV under ``csv/``.
 - ``method-<name>.html``: a method's manifest and provenance, every metric per condition with its
-  interval and paired difference to the reference, steps per map, its figures and replays.
-- ``protocol.html``: the protocol (``docs/protocol.md``), the metrics and the statistics.
+  interval and paired difference to the reference, steps per map, its figures and replays, and a
+  link to ``readme-<name>.html``, its submission's README (with its learning curves).
+- ``protocol.html``: each track's rules, the protocol (``docs/protocol.md``), the metrics and the
+  statistics.
 
 Every string that comes from a submission or a scores file reaches HTML through jinja2's
 autoescaping only; the pages forbid inline scripts and remote resources (a Content Security
@@ -32,8 +37,19 @@ from pathlib import Path
 
 from benchmark.dataset import Dataset
 from benchmark.harness.records import RecordError
+from benchmark.leaderboard.claims import claim_views
+from benchmark.leaderboard.csv_tables import (
+    CsvTable,
+    claims_csv,
+    entry_csvs,
+    overview_csv,
+    ranking_csv,
+    write_csv,
+)
 from benchmark.leaderboard.figures import dataset_figures, method_figures
 from benchmark.leaderboard.heldout_view import heldout_views
+from benchmark.leaderboard.letters_view import Letters, all_letters
+from benchmark.leaderboard.overview import overview, track_order
 from benchmark.leaderboard.pages import (
     DatasetView,
     EntryView,
@@ -43,6 +59,7 @@ from benchmark.leaderboard.pages import (
 )
 from benchmark.leaderboard.plot_style import MethodStyle, method_styles
 from benchmark.leaderboard.plots import conditions_of
+from benchmark.leaderboard.readmes import ReadmeView, method_readme
 from benchmark.leaderboard.replays import GifJob, draw_gif, entry_replays, replay_choices
 from benchmark.leaderboard.tables import COLUMNS, ranking_table
 from benchmark.leaderboard.text import INDEX, PLOTS, REPLAYS, method_page, slug, sorted_page
@@ -93,7 +110,7 @@ def build(
     scores_path: Path,
     out_dir: Path,
     records_root: Path,
-    replays_per_method: int = 2,
+    replays_per_method: int = 0,
     *,
     isolated: bool = True,
     workers: int = 0,
@@ -121,7 +138,7 @@ def build_from_scores(
     scores: Scores,
     out_dir: Path,
     records_root: Path,
-    replays_per_method: int = 2,
+    replays_per_method: int = 0,
     *,
     isolated: bool = True,
     workers: int = 0,
@@ -153,7 +170,7 @@ def _write_site(
     (work / PLOTS).mkdir(parents=True)
     (work / REPLAYS).mkdir()
     (work / "static").mkdir()
-    site = _Site.of(scores, replays_per_method)
+    site = _Site.of(scores, replays_per_method, records_root)
     step = _Steps(progress, site.steps())
     # Figures, datasets first, then each method's own.
     datasets = [site.dataset_view(dataset, work, step) for dataset in site.datasets]
@@ -164,7 +181,11 @@ def _write_site(
         (work / HELDOUT_FILE).write_text(heldout.model_dump_json(indent=1) + "\n", "utf-8")
     step.total = step.done + len(gifs)
     draw_gifs(gifs, workers, step)
-    write_pages(work, scores, datasets, methods, site.swatches)
+    claims = claim_views(site.entry_map, scores.reference)
+    readmes = site.readmes(work, records_root)
+    csvs = [*site.csvs, claims_csv(claims)]
+    write_csv(work, csvs)
+    write_pages(work, scores, datasets, methods, site.swatches, claims, readmes)
     write_static(work, site.styles, site.swatches)
     (work / SITE_MARKER).write_text(
         "Built by `mre-bench leaderboard build`; the next build replaces this folder.\n",
@@ -185,20 +206,24 @@ class _Site:
     entry_map: dict[tuple[str, str], Entry]
     choices: dict[str, list[tuple[str, int]]]
     """Per dataset, the replays of every method: :func:`replay_choices`."""
+    letters: dict[tuple[str, str], Letters]
+    """(dataset, condition) -> its ranking's compact letters."""
+    csvs: list[CsvTable]
+    """The CSV files of the tables made so far."""
 
     @classmethod
-    def of(cls, scores: Scores, replays_per_method: int) -> _Site:
+    def of(cls, scores: Scores, replays_per_method: int, records_root: Path) -> _Site:
         by_dataset: dict[str, list[Entry]] = {}
         for entry in scores.entries:
             by_dataset.setdefault(entry.dataset, []).append(entry)
         rankings: dict[str, list[Ranking]] = {}
         for ranking in scores.rankings:
             rankings.setdefault(ranking.dataset, []).append(ranking)
-        datasets = sorted(set(by_dataset) | set(rankings))
+        datasets = track_order(set(by_dataset) | set(rankings))
         names = sorted({e.name for e in scores.entries} | {r.name for rk in scores.rankings
                                                             for r in rk.rows})  # fmt: skip
-        styles = method_styles(names, scores.reference)
-        swatches = {name: f"swatch-{i}" for i, name in enumerate(styles)}
+        styles = method_styles(names)
+        swatches = {name: f"sw-{slug(name)}" for name in styles}
         # One entry per (name, dataset) for the rankings: the test split's where there are
         # several (later entries overwrite earlier ones, and the test split sorts last).
         entry_map = {
@@ -208,7 +233,9 @@ class _Site:
         for dataset in datasets:
             conditions = [c for c, _ in conditions_of(by_dataset.get(dataset, []))]
             choices[dataset] = replay_choices(conditions, replays_per_method)
-        return cls(scores, by_dataset, rankings, datasets, styles, swatches, entry_map, choices)
+        letters = all_letters(scores, records_root)
+        return cls(scores, by_dataset, rankings, datasets, styles, swatches, entry_map, choices,
+                   letters, [])  # fmt: skip
 
     def steps(self) -> int:
         """How much there is to draw, for the progress bar."""
@@ -218,12 +245,34 @@ class _Site:
         return total + 2 * sum(len(self.choices[e.dataset]) for e in self.scores.entries)
 
     def dataset_view(self, dataset: str, work: Path, step: Callable[[str], None]) -> DatasetView:
-        """A dataset's part of the index: its tables, and its figures (drawn)."""
-        entries = _plot_order(self.by_dataset.get(dataset, []), self.rankings.get(dataset, []))
-        tables = [ranking_table(r, self.entry_map, self.swatches, self.scores.reference)
-                  for r in self.rankings.get(dataset, [])]  # fmt: skip
+        """A dataset's part of the index: its overview, tables and figures (drawn)."""
+        rankings = self.rankings.get(dataset, [])
+        entries = _plot_order(self.by_dataset.get(dataset, []), rankings)
+        ref = self.scores.reference
+        tables = [ranking_table(r, self.entry_map, self.swatches, ref,
+                                self.letters[r.dataset, r.condition].letters)
+                  for r in rankings]  # fmt: skip
+        for ranking, table in zip(rankings, tables, strict=True):
+            csv = ranking_csv(ranking, self.entry_map,
+                              self.letters[ranking.dataset, ranking.condition].letters)  # fmt: skip
+            table.csv = csv.file
+            self.csvs.append(csv)
+        summary = overview(dataset, slug(dataset), rankings, self.entry_map, self.letters,
+                           self.swatches, ref)  # fmt: skip
+        if summary.rows:
+            self.csvs.append(overview_csv(summary))
         figures = dataset_figures(dataset, entries, self.styles, work, step) if entries else []
-        return DatasetView(dataset, slug(dataset), tables, figures, entries)
+        return DatasetView(dataset, slug(dataset), tables, figures, entries, summary)
+
+    def readmes(self, work: Path, records_root: Path) -> dict[str, ReadmeView]:
+        """Each method's README page, where its submission folder has one."""
+        out = {}
+        for name in sorted({e.name for e in self.scores.entries}):
+            mine = [e for e in self.scores.entries if e.name == name]
+            view = method_readme(name, mine, records_root, work)
+            if view is not None:
+                out[name] = view
+        return out
 
     def method_views(
         self, work: Path, records_root: Path, isolated: bool, step: Callable[[str], None]
@@ -234,6 +283,8 @@ class _Site:
         gifs: list[GifJob] = []
         for entry in sorted(self.scores.entries, key=lambda e: (e.name, e.dataset, e.split)):
             view = entry_view(entry, self.scores)
+            metrics_csv, per_map_csv = entry_csvs(entry, view.csv_base)
+            self.csvs += [metrics_csv, per_map_csv]
             view.figures.extend(method_figures(entry, self.styles[entry.name], work, step))
             view.replays, view.replay_note = entry_replays(
                 entry, records_root, self.choices.get(entry.dataset, []), work, ds_cache,

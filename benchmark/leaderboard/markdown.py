@@ -2,15 +2,18 @@
 
 It knows what those documents use and nothing more: ATX headings, paragraphs, ``-`` lists
 (items continued on indented lines), pipe tables (a ``|`` inside a code span stays in its cell),
-fenced code blocks, and inline code, bold, italics and links. Every character of the source is
-HTML-escaped first, so the output is safe whatever the text holds; links are made only for
-http(s) addresses and in-page anchors, anything else is kept as its text.
+fenced code blocks, and inline code, bold, italics, links and images. Every character of the
+source is HTML-escaped first, so the output is safe whatever the text holds; links are made only
+for http(s) addresses and in-page anchors, anything else is kept as its text; an image only where
+the caller's ``image`` function gives it a path of the site (else its alt text is kept).
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from html import unescape
 
 from markupsafe import Markup, escape
 
@@ -20,6 +23,10 @@ _RULE = re.compile(r"^\s*\|?\s*:?-{3,}:?\s*(\|\s*:?-{3,}:?\s*)*\|?\s*$")
 _BOLD = re.compile(r"\*\*(.+?)\*\*")
 _EM = re.compile(r"(?<![\w*])\*(?!\s)(.+?)(?<!\s)\*(?![\w*])")
 _LINK = re.compile(r"\[([^\]]+)\]\(([^)\s]+)\)")
+_IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)\s]+)\)")
+
+Images = Callable[[str], str | None]
+"""An image's source as written -> the site path it was copied to (None: not shown)."""
 
 
 @dataclass
@@ -44,9 +51,17 @@ def anchor(text: str) -> str:
     return "-".join(words) or "section"
 
 
-def _plain(text: str) -> str:
-    """Escaped text with bold, italics and links applied (no code spans in it)."""
+def _plain(text: str, images: Images | None = None) -> str:
+    """Escaped text with images, bold, italics and links applied (no code spans in it)."""
     out = str(escape(text))
+
+    def image(m: re.Match[str]) -> str:
+        src = images(unescape(m.group(2))) if images else None
+        if src is None or not re.fullmatch(r"[a-z0-9_./-]+", src):
+            return m.group(1)
+        return f'<img class="doc-image" src="{src}" alt="{m.group(1)}">'
+
+    out = _IMAGE.sub(image, out)
     out = _BOLD.sub(r"<strong>\1</strong>", out)
     out = _EM.sub(r"<em>\1</em>", out)
 
@@ -59,7 +74,7 @@ def _plain(text: str) -> str:
     return _LINK.sub(link, out)
 
 
-def inline(text: str) -> Markup:
+def inline(text: str, images: Images | None = None) -> Markup:
     """One line or paragraph of Markdown as HTML: code spans first, the rest around them."""
     parts = re.split(r"(`[^`]*`)", text)
     out = []
@@ -67,7 +82,7 @@ def inline(text: str) -> Markup:
         if len(part) >= 2 and part.startswith("`") and part.endswith("`"):
             out.append(f"<code>{escape(part[1:-1])}</code>")
         else:
-            out.append(_plain(part))
+            out.append(_plain(part, images))
     return Markup("".join(out))
 
 
@@ -92,11 +107,14 @@ def _cells(row: str) -> list[str]:
     return cells
 
 
-def render(source: str, shift: int = 0, drop_title: bool = False) -> Document:
+def render(
+    source: str, shift: int = 0, drop_title: bool = False, images: Images | None = None
+) -> Document:
     """``source`` as HTML; headings are moved ``shift`` levels down (at most h6).
 
     With ``drop_title``, a first level-1 heading is left out of the HTML and returned as the
-    document's title, for a page that gives the document a heading of its own.
+    document's title, for a page that gives the document a heading of its own. ``images`` places
+    images (paragraphs only; none without it).
     """
     lines = source.splitlines()
     out: list[str] = []
@@ -120,7 +138,7 @@ def render(source: str, shift: int = 0, drop_title: bool = False) -> Document:
         elif _ITEM.match(line):
             html, i = _list(lines, i)
         else:
-            html, i = _paragraph(lines, i)
+            html, i = _paragraph(lines, i, images)
         out.append(html)
     return Document(Markup("\n".join(out)), headings, title)
 
@@ -192,7 +210,7 @@ def _list(lines: list[str], i: int) -> tuple[str, int]:
     return html, i
 
 
-def _paragraph(lines: list[str], i: int) -> tuple[str, int]:
+def _paragraph(lines: list[str], i: int, images: Images | None = None) -> tuple[str, int]:
     para: list[str] = []
     while i < len(lines) and lines[i].strip():
         starts_block = (
@@ -202,4 +220,4 @@ def _paragraph(lines: list[str], i: int) -> tuple[str, int]:
             break
         para.append(lines[i].strip())
         i += 1
-    return f"<p>{inline(' '.join(para))}</p>", i
+    return f"<p>{inline(' '.join(para), images)}</p>", i

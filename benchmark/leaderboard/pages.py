@@ -13,10 +13,15 @@ import numpy as np
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
 from benchmark import PACKAGE_ROOT
+from benchmark.dataset import SPECS
 from benchmark.leaderboard import markdown
+from benchmark.leaderboard.claims import ClaimView
+from benchmark.leaderboard.csv_tables import CSV
 from benchmark.leaderboard.figures import FigureView
 from benchmark.leaderboard.heldout_view import HeldoutView
+from benchmark.leaderboard.overview import MARKS, OVERALL_RULE, Overview
 from benchmark.leaderboard.plot_style import MethodStyle
+from benchmark.leaderboard.readmes import ReadmeView
 from benchmark.leaderboard.replays import ReplayView
 from benchmark.leaderboard.tables import COLUMNS, Table
 from benchmark.leaderboard.text import (
@@ -45,6 +50,7 @@ class DatasetView:
     tables: list[Table]
     figures: list[FigureView]
     entries: list[Entry]
+    overview: Overview
     heldout: list[HeldoutView] = field(default_factory=list)
     """Held-out results beside the public ones (none: the page is as without held-out sets)."""
 
@@ -89,6 +95,20 @@ class EntryView:
     figures: list[FigureView]
     replays: list[ReplayView] = field(default_factory=list)
     replay_note: str = ""
+
+    @property
+    def csv_base(self) -> str:
+        """The stem of this entry's CSV files under ``csv/``."""
+        e = self.entry
+        return f"{slug(e.name)}-{slug(e.dataset)}-{slug(e.split)}"
+
+    @property
+    def csv_metrics(self) -> str:
+        return f"{CSV}/{self.csv_base}-metrics.csv"
+
+    @property
+    def csv_per_map(self) -> str:
+        return f"{CSV}/{self.csv_base}-per-map.csv"
 
 
 def _metric_cell(cond: ConditionScores, metric: str) -> MetricCell | None:
@@ -145,11 +165,22 @@ def _environment() -> Environment:
     return env
 
 
+def track_rules() -> list[dict[str, Any]]:
+    """Each advertised track's own rules, for the protocol page."""
+    return [
+        {"id": track, "description": spec.description, "rules": spec.rules,
+         "conditions": [c.name for c in spec.conditions], "starts": list(spec.start_corners),
+         "replicates": spec.replicates}
+        for track, spec in SPECS.items()
+    ]  # fmt: skip
+
+
 def write_pages(
     work: Path, scores: Scores, datasets: list[DatasetView], methods: dict[str, list[EntryView]],
-    swatches: dict[str, str],
+    swatches: dict[str, str], claims: list[ClaimView], readmes: dict[str, ReadmeView],
 ) -> None:  # fmt: skip
-    """Every page into ``work``: the index once per sort column, each method's, the protocol."""
+    """Every page into ``work``: the index once per sort column, each method's and its README's,
+    the protocol."""
     env = _environment()
     common = {
         "scores": scores,
@@ -157,6 +188,7 @@ def write_pages(
         "swatches": swatches,
         "n_bootstrap": N_BOOTSTRAP,
         "rank_metric": RANK_METRIC,
+        "readmes": readmes,
     }
 
     def write(page: str, template: str, **context: Any) -> None:
@@ -169,14 +201,29 @@ def write_pages(
             dataclasses.replace(v, tables=[t.sorted_by(column.key) for t in v.tables])
             for v in datasets
         ]
-        write(page, "index.html.j2", datasets=copies, sort_column=column)
+        write(page, "index.html.j2", datasets=copies, sort_column=column, claims=claims,
+              overall_rule=OVERALL_RULE, marks=MARKS, entries=_methods_once(datasets))  # fmt: skip
     for name, views in methods.items():
         write(method_page(name), "method.html.j2", name=name, views=views,
               swatch=swatches.get(name, ""), reference=scores.reference)  # fmt: skip
+    for name, readme in readmes.items():
+        write(readme.page, "readme.html.j2", name=name, readme=readme,
+              swatch=swatches.get(name, ""))  # fmt: skip
     doc = None
     if PROTOCOL_DOC.is_file():
         doc = markdown.render(PROTOCOL_DOC.read_text(encoding="utf-8"), shift=1, drop_title=True)
-    write(PROTOCOL_PAGE, "protocol.html.j2", doc=doc, coverage_points=COVERAGE_POINTS)
+    write(PROTOCOL_PAGE, "protocol.html.j2", doc=doc, coverage_points=COVERAGE_POINTS,
+          tracks=track_rules())  # fmt: skip
+
+
+def _methods_once(datasets: list[DatasetView]) -> list[tuple[Entry, list[str]]]:
+    """Each method once, in the order of the tracks, with every track it was scored on."""
+    out: dict[str, tuple[Entry, list[str]]] = {}
+    for view in datasets:
+        for entry in view.entries:
+            _, tracks = out.setdefault(entry.name, (entry, []))
+            tracks.append(f"{entry.dataset} {entry.split}")
+    return list(out.values())
 
 
 def _colours_css(styles: dict[str, MethodStyle], swatches: dict[str, str]) -> str:

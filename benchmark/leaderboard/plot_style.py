@@ -4,13 +4,15 @@ figure text, and the matplotlib setup that draws the same SVG every time.
 Every figure is drawn on a :class:`matplotlib.figure.Figure` with the Agg canvas attached directly
 (no pyplot state, no interactive backend) and saved as SVG with its text as paths, no date and a
 fixed id salt, so the same scores always give byte-identical files. A method keeps one colour
-(and marker) in every figure: :func:`method_styles`. The colours are Okabe-Ito's, which stay
-distinguishable under the common forms of colour blindness; yellow is left out (too pale on
-white), and past seven methods the colours repeat with another marker, hatch and line style.
+(and marker and line style) in every figure and on every build: :func:`method_styles`. The
+bundled baselines have fixed colours (Okabe-Ito's, colour-blind safe, and one of Paul Tol's);
+any other method's colour is picked from Tol's colour-blind-safe set by its name's sha256, so a
+method added to the board never changes another's colour.
 """
 
 from __future__ import annotations
 
+import hashlib
 import re
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -26,20 +28,39 @@ from matplotlib.patches import Patch
 
 from benchmark.scoring.scores import Entry
 
-METHOD_COLOURS: tuple[str, ...] = (
-    "#0072B2",  # blue
-    "#D55E00",  # vermillion
-    "#009E73",  # bluish green
-    "#CC79A7",  # reddish purple
-    "#E69F00",  # orange
-    "#56B4E9",  # sky blue
-    "#000000",  # black
-)
-"""Okabe-Ito colours without yellow, in the order methods receive them."""
+BASELINE_COLOURS: dict[str, str] = {
+    "nearest_frontier": "#0072B2",  # Okabe-Ito blue
+    "dme_drl": "#D55E00",  # vermillion
+    "market": "#009E73",  # bluish green
+    "utility": "#CC79A7",  # reddish purple
+    "minpos": "#E69F00",  # orange
+    "planning": "#56B4E9",  # sky blue
+    "random_walk": "#000000",  # black
+    "random_frontier": "#882255",  # Tol's wine
+}
+"""The bundled baselines' colours: Okabe-Ito's seven without yellow (too pale on white), and
+one of Paul Tol's colour-blind-safe set; fixed, whatever else is on the board."""
 
-_MARKERS = ("o", "s", "^", "D", "v", "P", "X")
-_HATCHES = ("", "///", "\\\\\\", "xxx", "...", "+++", "ooo")
-_LINESTYLES: tuple[Any, ...] = ("-", (0, (5, 2)), (0, (1, 1.5)), (0, (5, 2, 1, 2)))
+OTHER_COLOURS: tuple[str, ...] = (
+    "#332288",  # Tol's indigo
+    "#44AA99",  # teal
+    "#117733",  # green
+    "#999933",  # olive
+    "#CC6677",  # rose
+    "#AA4499",  # purple
+    "#DDAA33",  # sand, darkened to read on white
+    "#6699CC",  # Tol's medium-contrast blue
+)
+"""Colours of every other method: its name's sha256 picks one, so adding a method never changes
+another's colour."""
+
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "h")
+_HATCHES = ("", "///", "\\\\\\", "xxx", "...", "+++", "ooo", "---")
+_LINESTYLES: tuple[Any, ...] = (
+    "-", (0, (5, 2)), (0, (1, 1.5)), (0, (5, 2, 1, 2)), (0, (9, 2)), (0, (5, 1.5, 1, 1.5, 1, 1.5)),
+    (0, (2, 2)), (0, (9, 2, 2, 2)),
+)  # fmt: skip
+"""Eight markers and eight line styles, one each for the eight baselines."""
 _CONDITION_LINESTYLES: tuple[Any, ...] = ("-", (0, (5, 2)), (0, (5, 2, 1, 2)), (0, (1, 1.2)))
 """Line styles of the conditions on a method's own figure, in the dataset's order."""
 
@@ -90,19 +111,46 @@ class MethodStyle:
     linestyle: Any
 
 
-def method_styles(names: Sequence[str], reference: str | None = None) -> dict[str, MethodStyle]:
-    """One style per method: the reference first, then the others in sorted order."""
-    ordered = sorted(set(names), key=lambda n: (n != reference, n))
-    styles = {}
-    for i, name in enumerate(ordered):
-        cycle = i // len(METHOD_COLOURS)
-        styles[name] = MethodStyle(
-            colour=METHOD_COLOURS[i % len(METHOD_COLOURS)],
-            marker=_MARKERS[cycle % len(_MARKERS)],
-            hatch=_HATCHES[cycle % len(_HATCHES)],
-            linestyle=_LINESTYLES[cycle % len(_LINESTYLES)],
-        )
+def stable_style(name: str) -> MethodStyle:
+    """A method's own style, from its name alone: a baseline's fixed one, else picked by the
+    bytes of its name's sha256 (never Python's ``hash``, which changes between runs)."""
+    if name in BASELINE_COLOURS:
+        i = list(BASELINE_COLOURS).index(name)
+        return MethodStyle(BASELINE_COLOURS[name], _MARKERS[i], "", _LINESTYLES[i])
+    h = hashlib.sha256(name.encode("utf-8")).digest()
+    return MethodStyle(
+        OTHER_COLOURS[h[0] % len(OTHER_COLOURS)], _MARKERS[h[1] % len(_MARKERS)],
+        _HATCHES[1 + h[2] % (len(_HATCHES) - 1)], _LINESTYLES[h[3] % len(_LINESTYLES)],
+    )  # fmt: skip
+
+
+def method_styles(names: Sequence[str]) -> dict[str, MethodStyle]:
+    """One style per method: its :func:`stable_style`, the baselines first, then by name.
+
+    The colour never changes. Where a method would share its colour *and* its marker or line
+    style with one before it, it takes the next free marker or line style instead, so no two
+    methods of one site look alike in a line figure.
+    """
+    ordered = sorted(set(names), key=lambda n: (n not in BASELINE_COLOURS, n))
+    styles: dict[str, MethodStyle] = {}
+    for name in ordered:
+        style = stable_style(name)
+        same = [s for s in styles.values() if s.colour == style.colour]
+        marker = _next_free(style.marker, _MARKERS, {s.marker for s in same})
+        line = _next_free(style.linestyle, _LINESTYLES, [s.linestyle for s in same])
+        hatch = _next_free(style.hatch, _HATCHES, {s.hatch for s in same})
+        styles[name] = MethodStyle(style.colour, marker, hatch, line)
     return styles
+
+
+def _next_free(value: Any, choices: Sequence[Any], used: Any) -> Any:
+    """``value``, or the first of ``choices`` after it not ``used`` (``value`` if all are)."""
+    start = list(choices).index(value)
+    for k in range(len(choices)):
+        candidate = choices[(start + k) % len(choices)]
+        if candidate not in used:
+            return candidate
+    return value
 
 
 LABEL_WIDTH = 28

@@ -91,16 +91,17 @@ def metric_bars(
     path: Path,
     directions: dict[str, str] | None = None,
 ) -> tuple[float, float]:
-    """Grouped bars: one panel per metric, conditions on x, one bar per method with its 95 %
-    interval as an error bar (the thesis' figures 17, 21 and 22)."""
+    """Grouped bars: one full-width panel per metric (stacked), conditions on x, one bar per
+    method with its 95 % interval as an error bar (the thesis' figures 17, 21 and 22)."""
     conditions = conditions_of(entries)
     n = max(len(entries), 1)
     width = 0.8 / n
     with _style():
-        fig = _figure(WIDTH_IN if len(metrics) > 1 else WIDTH_IN * 0.62, 2.9)
-        axes = fig.subplots(1, len(metrics), squeeze=False)[0]
+        fig = _figure(WIDTH_IN, 2.5 * len(metrics) + 0.5)
+        axes = fig.subplots(len(metrics), 1, squeeze=False)[:, 0]
         for ax, metric in zip(axes, metrics, strict=True):
             scale = _scale(metric)
+            top = 0.0
             for i, entry in enumerate(entries):
                 style = styles[entry.name]
                 at = [(c, j - 0.4 + width * (i + 0.5)) for j, (c, _) in enumerate(conditions)]
@@ -111,6 +112,7 @@ def metric_bars(
                     label=label(entry.name),
                 )  # fmt: skip
                 if len(xs):
+                    top = max(top, float(np.max(np.maximum(hi, m))))
                     ax.errorbar(
                         xs, m, yerr=_errors(m, lo, hi), fmt="none", ecolor="#222222",
                         elinewidth=0.9, capsize=2.0, capthick=0.9,
@@ -119,9 +121,9 @@ def metric_bars(
             better = (directions or {}).get(metric)
             ylabel = METRIC_LABELS.get(metric, metric)
             ax.set_ylabel(ylabel)
-            ax.set_title(f"{ylabel}{f' ({better} is better)' if better else ''}")
-            ax.set_xlabel("condition (communication failure p_comm)")
-            ax.set_ylim(bottom=0)
+            ax.set_title(f"{ylabel}{f' ({better} is better)' if better else ''}", loc="left")
+            ax.set_ylim(0, top * 1.08 if top > 0 else 1.0)  # room above the tallest bar
+        axes[-1].set_xlabel("condition (p_comm: probability that an exchange fails)")
         if entries:
             fig.legend(
                 handles=_method_handles(entries, styles), loc="outside lower center",
@@ -189,8 +191,10 @@ def degradation(
 
     A method whose value there is 0 has no ratio and is left out of that panel.
     """
+    # Sorted by p_comm, ties (ideal and comm-100 both have p_comm 0) in the dataset's order; each
+    # condition has its own x, so two conditions with one p_comm never share a point.
     conditions = sorted(conditions_of(entries), key=lambda c: c[1])
-    ncols = 3
+    ncols = 2  # wide enough panels for five condition names side by side
     nrows = math.ceil((len(metrics) + 1) / ncols)
     with _style():
         fig = _figure(WIDTH_IN, 2.2 * nrows + 0.2)
@@ -218,7 +222,7 @@ def _degradation_panel(
     """One metric of :func:`degradation`: each method's ratios to its value in the first of
     ``conditions`` (sorted by p_comm), at each p_comm."""
     base_name = conditions[0][0] if conditions else ""
-    p_values = [p for _, p in conditions]
+    at = [(name, float(k)) for k, (name, _) in enumerate(conditions)]
     left_out = []
     for entry in entries:
         style = styles[entry.name]
@@ -229,7 +233,7 @@ def _degradation_panel(
         if base == 0:
             left_out.append(entry.name)
             continue
-        xs, m, lo, hi = _points(entry, metric, conditions, base=base)
+        xs, m, lo, hi = _points(entry, metric, at, base=base)
         ax.errorbar(
             xs, m, yerr=_errors(m, lo, hi), color=style.colour, marker=style.marker,
             markersize=3.5, linestyle=style.linestyle, linewidth=1.3, elinewidth=0.9,
@@ -237,17 +241,15 @@ def _degradation_panel(
         )  # fmt: skip
     ax.axhline(1.0, color="#888888", linewidth=0.8, linestyle=":", zorder=0)
     ax.set_title(METRIC_LABELS.get(metric, metric).replace(" (%)", ""))
-    ax.set_xticks(p_values)
-    ax.set_xticklabels([f"{p:g}" for p in p_values])
-    ax.set_xlabel("p_comm")
+    ax.set_xticks(range(len(conditions)))
+    ax.set_xticklabels([f"{name}\n{p:g}" for name, p in conditions], fontsize=6.5)
+    ax.set_xlim(-0.3, len(conditions) - 0.7)
+    xlabel = "condition, p_comm"
+    if left_out:
+        xlabel += f"\nnot shown (0 at {base_name}): " + ", ".join(left_out)
+    ax.set_xlabel(xlabel, fontsize=7, parse_math=False)
     if first_in_row:
         ax.set_ylabel(f"relative to {base_name}")
-    if left_out:
-        ax.text(
-            0.03, 0.97, f"not shown (0 at {base_name}):\n" + "\n".join(left_out),
-            transform=ax.transAxes, fontsize=6.5, color="#555555", parse_math=False,
-            va="top",
-        )  # fmt: skip
 
 
 # -------------------------------------------------------------------------- a method's figures
@@ -256,7 +258,7 @@ def _degradation_panel(
 def method_coverage(entry: Entry, style: MethodStyle, path: Path) -> tuple[float, float]:
     """One method's coverage against team distance, one curve (and band) per condition."""
     with _style():
-        fig = _figure(WIDTH_IN * 0.55, 2.9)
+        fig = _figure(WIDTH_IN, 2.9)
         ax = fig.add_subplot()
         for k, cond in enumerate(entry.conditions):
             curve = cond.coverage_by_distance
@@ -286,7 +288,7 @@ def method_per_map(
 ) -> tuple[float, float]:
     """One method's mean of ``metric`` on each map, one marker per condition."""
     with _style():
-        fig = _figure(WIDTH_IN * 0.55, 2.9)
+        fig = _figure(WIDTH_IN, 2.9)
         ax = fig.add_subplot()
         n = max(len(entry.conditions), 1)
         n_maps = 0
@@ -307,5 +309,5 @@ def method_per_map(
         ax.set_ylabel(f"mean {METRIC_LABELS.get(metric, metric)}")
         ax.set_ylim(0, top * 1.06 if top > 0 else 1.0)
         ax.set_title(f"{label(entry.name)}: {METRIC_LABELS.get(metric, metric)} per map")
-        ax.legend(loc="lower right", fontsize=7, ncols=2)
+        fig.legend(loc="outside lower center", ncols=max(1, min(n, 3)))
         return _save(fig, path)

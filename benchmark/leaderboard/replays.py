@@ -24,7 +24,7 @@ from benchmark.scoring.scores import Entry
 from benchmark.sim.schedule import EpisodeKey
 from benchmark.sim.trajectory import Trajectory, TrajectoryFormatError
 
-REPLAY_MAX_FRAMES = 80
+REPLAY_MAX_FRAMES = 60
 REPLAY_FPS = 8
 
 

@@ -28,7 +28,8 @@ HEADLINE = ("steps", "distance", "objective", "local_interactions", "completion"
 """The metrics of the index's tables, in column order."""
 
 COLUMNS: tuple[Column, ...] = (
-    Column("rank", "rank", "Rank by mean steps; '=' shares the rank of the row above", "asc"),
+    Column("rank", "rank", "Position by mean steps, then the compact letters: methods sharing a "
+           "letter are not distinguishable at 95 % (paired bootstrap)", "asc"),
     Column("method", "method", "Method name", "asc"),
     Column("steps", "steps", "Mean steps to full coverage (T_max if never), 95 % interval",
            _direction("steps")),
@@ -58,6 +59,10 @@ class Cell:
 class Row:
     position: int
     rank_text: str
+    letters: str
+    """Its compact letters (:mod:`benchmark.scoring.letters`)."""
+    tied_with: list[str]
+    """The methods that share a letter with it."""
     name: str
     href: str
     swatch: str
@@ -83,6 +88,8 @@ class Table:
     rows: list[Row]
     sort_key: str = "rank"
     sort_dir: str = "asc"
+    csv: str = ""
+    """The table's CSV file, relative to the site."""
 
     def sorted_by(self, key: str) -> Table:
         """A copy with its rows in the order a click on column ``key`` gives (best first)."""
@@ -98,15 +105,16 @@ class Table:
             return (0, sign * float(raw), row.position)
 
         return Table(self.id, self.dataset, self.condition, self.p_comm, self.episodes,
-                     sorted(self.rows, key=order), key, column.order)  # fmt: skip
+                     sorted(self.rows, key=order), key, column.order, self.csv)  # fmt: skip
 
 
 def ranking_table(
     ranking: Ranking, entries: dict[tuple[str, str], Entry], swatches: dict[str, str],
-    reference: str,
+    reference: str, letters: dict[str, tuple[str, ...]] | None = None,
 ) -> Table:  # fmt: skip
     """One ranking as a table: a row per ranked method, its cells from ``entries`` where the
-    method has one on the ranking's dataset."""
+    method has one on the ranking's dataset; ``letters``, its compact letters."""
+    letters = letters or {}
     rows = []
     p_comm = episodes = None
     for position, rr in enumerate(ranking.rows):
@@ -134,7 +142,10 @@ def ranking_table(
             cells.append(Cell("won", percent(vs.won), f"tied {percent(vs.tied)}",
                               sort_value(vs.won)))  # fmt: skip
         rows.append(
-            Row(position=position, rank_text=f"{'=' if rr.tied_with_previous else ''}{rr.rank}",
+            Row(position=position, rank_text=str(position + 1),
+                letters="".join(letters.get(rr.name, ())),
+                tied_with=[r.name for r in ranking.rows if r.name != rr.name
+                           and set(letters.get(r.name, ())) & set(letters.get(rr.name, ()))],
                 name=rr.name, href=method_page(rr.name) if entry else "",
                 swatch=swatches.get(rr.name, ""), reference=rr.name == reference,
                 failed=cond.failed if cond else 0, cells=cells)

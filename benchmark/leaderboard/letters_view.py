@@ -1,0 +1,109 @@
+"""The letters of each ranking (:mod:`benchmark.scoring.letters`): every pair of ranked methods
+compared by the paired bootstrap, over the episodes of the run records the scores were made from.
+
+The scores file holds each method's comparison with the reference and with the method ranked just
+above it, not every pair; the pairs come from the records' steps (a failed episode at T_max, as
+scored). Where a ranked method's record is missing, or its steps do not give the mean the scores
+state, the ranking's letters are made from the adjacent comparisons alone, and say so.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydantic import ValidationError
+
+from benchmark.dataset import SPECS, DatasetError, load_dataset
+from benchmark.harness.records import RecordError, read_episodes
+from benchmark.scoring.letters import Pair, compact_letters, distinguishable_pairs, pair_rng
+from benchmark.scoring.scores import METRICS, Entry, Ranking, Scores
+
+Arrays = dict[str, np.ndarray]
+"""condition -> steps, float[maps, episodes per map]."""
+
+
+@dataclass(frozen=True)
+class Letters:
+    letters: dict[str, tuple[str, ...]]
+    exact: bool
+    """Every pair compared (False: from the ranking's adjacent comparisons only)."""
+
+
+def _t_max(dataset: str) -> int | None:
+    if dataset in SPECS:
+        return SPECS[dataset].rules.t_max
+    try:
+        return load_dataset(dataset).rules.t_max
+    except DatasetError:
+        return None
+
+
+def step_arrays(entry: Entry, records_root: Path) -> Arrays | None:
+    """The steps of every episode of ``entry``'s record, per condition; None if unreadable."""
+    t_max = _t_max(entry.dataset)
+    if t_max is None:
+        return None
+    try:
+        lines, _ = read_episodes(records_root / entry.record)
+    except (RecordError, OSError, ValidationError):
+        return None
+    by_condition: dict[str, list[tuple[int, float]]] = {}
+    for line in lines:
+        steps = float(t_max if line.error is not None else line.metrics.steps)
+        by_condition.setdefault(line.condition, []).append((line.map, steps))
+    out: Arrays = {}
+    for condition, values in by_condition.items():
+        n_maps = len({m for m, _ in values})
+        if not values or len(values) % n_maps:
+            return None
+        out[condition] = np.array([v for _, v in values]).reshape(n_maps, -1)
+    return out
+
+
+def _matches(arrays: Arrays | None, ranking: Ranking, name: str) -> bool:
+    row = next(r for r in ranking.rows if r.name == name)
+    steps = None if arrays is None else arrays.get(ranking.condition)
+    return steps is not None and math.isclose(float(steps.mean()), row.mean, abs_tol=1e-9)
+
+
+def _adjacent(ranking: Ranking) -> set[Pair]:
+    """The pairs the ranking itself tells apart: a method and the one above it where they are
+    distinguishable, and (within no chain of ties) everything across such a break."""
+    names = [r.name for r in ranking.rows]
+    breaks = [i for i, r in enumerate(ranking.rows) if i and not r.tied_with_previous]
+    out: set[Pair] = set()
+    for i, a in enumerate(names):
+        for j in range(i + 1, len(names)):
+            if any(i < b <= j for b in breaks):
+                out.add(frozenset((a, names[j])))
+    return out
+
+
+def ranking_letters(
+    ranking: Ranking, arrays: dict[tuple[str, str], Arrays | None], scores: Scores
+) -> Letters:
+    """The letters of one ranking; ``arrays`` per (method, dataset), from :func:`step_arrays`."""
+    names = [r.name for r in ranking.rows]
+    found = {n: arrays.get((n, ranking.dataset)) for n in names}
+    if all(_matches(found[n], ranking, n) for n in names):
+        steps = {n: a[ranking.condition] for n, a in found.items() if a is not None}
+        up = METRICS[ranking.metric][1]
+
+        def rng(a: str, b: str) -> np.random.Generator:
+            return pair_rng(scores.seed, ranking.dataset, ranking.condition, a, b)
+
+        return Letters(compact_letters(names, distinguishable_pairs(steps, rng, up)), True)
+    return Letters(compact_letters(names, _adjacent(ranking)), False)
+
+
+def all_letters(scores: Scores, records_root: Path) -> dict[tuple[str, str], Letters]:
+    """(dataset, condition) -> the letters of its ranking."""
+    # One record per (name, dataset), the test split's where there are several.
+    chosen = {
+        (e.name, e.dataset): e for e in sorted(scores.entries, key=lambda e: e.split == "test")
+    }
+    arrays = {key: step_arrays(e, records_root) for key, e in chosen.items()}
+    return {(r.dataset, r.condition): ranking_letters(r, arrays, scores) for r in scores.rankings}
