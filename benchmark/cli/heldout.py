@@ -189,7 +189,9 @@ def site(
         Path | None, typer.Option(help="Site folder (default: leaderboard/site).")
     ] = None,
     rounds: RoundsOption = None,
-    replays: Annotated[int, typer.Option(min=0, help="Replay GIFs per method.")] = 2,
+    replays: Annotated[
+        int, typer.Option(min=0, help="Replay GIFs per method (slow: drawn on request).")
+    ] = 0,
 ) -> None:
     """Build the leaderboard with each track's held-out results beside the public ones."""
     from benchmark.dataset.heldout import HeldoutError
