@@ -226,8 +226,10 @@ LAYOUT = """
 
 def run_layout(chromium: str, page: Path, tmp_path: Path, width: int = 1280) -> dict:
     """Open a copy of ``page`` with the layout harness at ``width`` px; its findings."""
+    # Both files go again afterwards: the site is shared with tests that compare its files.
     harness = page.parent / f"layout-{page.name}"
-    (page.parent / "static" / "layout.js").write_text(LAYOUT, encoding="utf-8")
+    script = page.parent / "static" / "layout.js"
+    script.write_text(LAYOUT, encoding="utf-8")
     tag = '<script src="static/sort.js"></script>'
     text = page.read_text(encoding="utf-8")
     harness.write_text(text.replace(tag, tag + '\n<script src="static/layout.js"></script>'),
@@ -237,6 +239,7 @@ def run_layout(chromium: str, page: Path, tmp_path: Path, width: int = 1280) -> 
                            f"--window-size={width},900")  # fmt: skip
     finally:
         harness.unlink()
+        script.unlink()
     found = re.search(r'<pre id="harness-result">(.*?)</pre>', result.stdout, flags=re.S)
     assert found, "the layout harness did not run"
     return json.loads(found.group(1).replace("&quot;", '"').replace("&amp;", "&"))
