@@ -83,5 +83,5 @@ def test_episode_of_a_policy_that_breaks_the_interface_exits_1(tmp_path: Path) -
 def test_perf_quick_prints_every_figure() -> None:
     result = runner.invoke(app, ["perf", "--quick"])
     assert result.exit_code == 0, result.output
-    for label in ("random walk", "nearest frontier", "200x200"):
+    for label in ("random walk", "nearest frontier", "200x200", "start-up, median of 5"):
         assert label in result.output

@@ -4,6 +4,10 @@
 ``episode``, ``verify``, ``score``, ``check``, ``perf``, ``train``, and the groups ``dataset``,
 ``leaderboard`` and ``heldout``; ``console``, ``options`` and ``progress`` hold what they share.
 Nothing imports the command line.
+
+Modules here import only typer, rich, the standard library and ``benchmark.api.protocol`` at their
+top; a command imports the library it runs inside its function, so ``--help`` and an argument
+error load no numba, pydantic model, torch or matplotlib (``tests/test_startup.py`` checks it).
 """
 
 from benchmark.cli.app import main

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.markup import escape
@@ -18,18 +18,9 @@ from rich.table import Table
 from benchmark.cli.dataset_common import NameArg, err, fail, load, out, print_lines, show_progress
 from benchmark.cli.dataset_import import import_
 from benchmark.cli.options import SplitOption
-from benchmark.dataset import (
-    MANIFEST_NAME,
-    SPECS,
-    SPLITS,
-    Dataset,
-    DatasetError,
-    build_dataset,
-    datasets_root,
-    list_datasets,
-    load_dataset,
-    rebuild_and_compare,
-)
+
+if TYPE_CHECKING:
+    from benchmark.dataset import Dataset
 
 app = typer.Typer(
     help="List, inspect, verify and rebuild the frozen datasets.",
@@ -40,6 +31,8 @@ app = typer.Typer(
 
 def list_() -> None:
     """Table of the datasets found under the datasets folder."""
+    from benchmark.dataset import DatasetError, datasets_root, list_datasets, load_dataset
+
     root = datasets_root()
     table = Table(title=f"datasets in {root}")
     for column in ("id", "version", "protocol", "train", "test", "test episodes"):
@@ -79,6 +72,8 @@ def show(
     ] = None,
 ) -> None:
     """Summary of a dataset and a table of the maps of one split."""
+    from benchmark.dataset import SPLITS
+
     ds = load(name)
     if split not in SPLITS:
         raise fail(f"--split must be one of {', '.join(SPLITS)}, not {split!r}")
@@ -138,6 +133,8 @@ def _maps_table(ds: Dataset, split: str, indices: Iterable[int]) -> Table:
 
 def _show_map(ds: Dataset, split: str, map_index: int, png: Path | None) -> None:
     """Print one map's text file, or draw it into ``png``; a map that fails its checks exits 1."""
+    from benchmark.dataset import DatasetError
+
     try:
         grid = ds.map(split, map_index)
     except DatasetError as exc:
@@ -158,6 +155,8 @@ def verify(name: NameArg) -> None:
 
     Exit code 0 when everything matches the manifest, 1 with one line per problem otherwise.
     """
+    from benchmark.dataset import MANIFEST_NAME, DatasetError
+
     ds = load(name)
     try:
         with show_progress("regenerating schedules") as progress:
@@ -189,6 +188,8 @@ def build(
     ] = False,
 ) -> None:
     """Rebuild a dataset from its frozen manifest and prove it byte-identical to the frozen copy."""
+    from benchmark.dataset import MANIFEST_NAME, DatasetError, rebuild_and_compare
+
     if freeze:
         _freeze(name, out_dir)
         return
@@ -212,6 +213,8 @@ def build(
 
 
 def _freeze(name: str, out_dir: Path | None) -> None:
+    from benchmark.dataset import SPECS, DatasetError, build_dataset, datasets_root, load_dataset
+
     if name not in SPECS:
         raise fail(f"no definition of {name!r} to freeze; defined: {', '.join(sorted(SPECS))}")
     target = datasets_root() / name if out_dir is None else out_dir
@@ -246,6 +249,7 @@ def speed(
 ) -> None:
     """Team-steps per second of Nearest Frontier on each track, by map size; full protocols."""
     from benchmark import PACKAGE_ROOT
+    from benchmark.dataset import DatasetError, list_datasets, load_dataset
     from benchmark.harness.submission import SubmissionError, load_submission
     from benchmark.perf.tracks import protocol_time, track_rates
 
@@ -295,6 +299,7 @@ def sheet(
     columns: Annotated[int, typer.Option(min=1, help="Maps per row.")] = 5,
 ) -> None:
     """A sheet of a split's maps side by side (the figures of docs/datasets.md)."""
+    from benchmark.dataset import SPLITS, DatasetError
     from benchmark.render import save_map_sheet
 
     ds = load(name)

@@ -5,14 +5,15 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable, Iterator
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from benchmark.dataset import Dataset, DatasetError, UnknownDatasetError, load_dataset
+if TYPE_CHECKING:
+    from benchmark.dataset import Dataset
 
 out = Console(highlight=False, soft_wrap=True)
 err = Console(stderr=True, highlight=False, soft_wrap=True)
@@ -36,6 +37,8 @@ def print_lines(label: str, message: str) -> None:
 
 def load(name: str) -> Dataset:
     """Load by id or folder: an unknown id is a usage mistake (2), a broken dataset an error (1)."""
+    from benchmark.dataset import DatasetError, UnknownDatasetError, load_dataset
+
     try:
         return load_dataset(name)
     except UnknownDatasetError as exc:

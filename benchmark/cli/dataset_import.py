@@ -10,9 +10,9 @@ from rich.markup import escape
 
 from benchmark.api.protocol import START_CORNERS
 from benchmark.cli.dataset_common import out, print_lines, show_progress
-from benchmark.dataset import Dataset, DatasetError, datasets_root, load_dataset
 
 if TYPE_CHECKING:
+    from benchmark.dataset import Dataset
     from benchmark.dataset.importer import ImportOptions
 
 
@@ -39,6 +39,7 @@ def import_(
     ] = False,
 ) -> None:
     """Freeze a folder of your own maps as a dataset that every command can use."""
+    from benchmark.dataset import DatasetError, datasets_root
     from benchmark.dataset.importer import ImportOptions, dataset_id
 
     try:
@@ -63,6 +64,7 @@ def import_(
 
 def _import(src: Path, id_: str, target: Path, options: ImportOptions) -> Dataset:
     """Import with a progress bar, then load the new dataset back with every check."""
+    from benchmark.dataset import load_dataset
     from benchmark.dataset.importer import import_dataset
 
     with show_progress(f"importing {id_}") as progress:
@@ -72,6 +74,7 @@ def _import(src: Path, id_: str, target: Path, options: ImportOptions) -> Datase
 
 def _print_imported(ds: Dataset, target: Path) -> None:
     """What was imported, which maps were repaired, and how to find it by id."""
+    from benchmark.dataset import datasets_root
     from benchmark.dataset.manifest import ImportedGenerator
 
     m = ds.manifest

@@ -33,6 +33,7 @@ def perf_command(
     except (SubmissionError, DatasetError) as exc:
         raise fail(str(exc)) from None
     stdout.print(_rates_table(ds, walk, nf, quick))
+    _print_startup()
     if not quick:
         _print_protocol_figures(ds, dataset)
 
@@ -68,6 +69,17 @@ def _rates_table(ds: Dataset, walk: PolicyFactory, nf: PolicyFactory, quick: boo
             perf.measure(f"nearest frontier, {size}x{size} clutter", nf, sized[: 2 if quick else 4])
         )
     return table
+
+
+def _print_startup(runs: int = 5) -> None:
+    """Start-up: fresh processes that print the help, or stop at a bad argument."""
+    from benchmark.perf import simulator as perf
+
+    help_, error = perf.startup_seconds(PACKAGE_ROOT, runs)
+    stdout.print(
+        f"start-up, median of {runs} fresh processes: mre-bench --help {help_:.2f} s, "
+        f"an argument error (run --limit 0) {error:.2f} s"
+    )
 
 
 def _print_protocol_figures(ds: Dataset, dataset: str) -> None:

@@ -84,6 +84,21 @@ def end_to_end_seconds(argv: list[str], cwd: Path) -> float:
     return time.perf_counter() - start
 
 
+def startup_seconds(cwd: Path, runs: int = 5) -> tuple[float, float]:
+    """Median wall times of ``runs`` fresh ``mre-bench --help`` and ``mre-bench run <folder>
+    --limit 0`` (an argument error, exit code 2) processes: what every command pays first."""
+    help_ = [end_to_end_seconds(["-m", "benchmark", "--help"], cwd) for _ in range(runs)]
+    bad = ["-m", "benchmark", "run", "baselines/nearest_frontier", "--limit", "0"]
+    errors = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        code = subprocess.run([sys.executable, *bad], cwd=cwd, capture_output=True).returncode
+        errors.append(time.perf_counter() - start)
+        if code != 2:
+            raise RuntimeError(f"{' '.join(bad)} exited {code}, not 2 (an argument error)")
+    return statistics.median(help_), statistics.median(errors)
+
+
 @dataclass(frozen=True)
 class RunnerFigures:
     bare: float
