@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
@@ -20,8 +21,26 @@ def perf_command(
     quick: Annotated[
         bool, typer.Option(help="Fewer episodes (a smoke test, not a figure).")
     ] = False,
+    scaling: Annotated[
+        bool,
+        typer.Option(
+            help="Instead: every classic baseline's cost by map size (20, 50, 100, 200), as a "
+            "table (CSV, JSON) and a log-log figure (PNG) in --out (docs/speed.md)."
+        ),
+    ] = False,
+    out: Annotated[
+        Path | None,
+        typer.Option(help="With --scaling: folder of the files (default: out/perf-scaling)."),
+    ] = None,
+    steps: Annotated[
+        int | None,
+        typer.Option(min=1, help="With --scaling: team-steps after which an episode is cut."),
+    ] = None,
 ) -> None:
     """Measure the simulator's speed and print team-steps per second."""
+    if scaling:
+        _scaling(out or PACKAGE_ROOT / "out" / "perf-scaling", steps, quick)
+        return
     from benchmark.dataset import DatasetError, load_dataset
     from benchmark.harness.submission import SubmissionError, load_submission
 
@@ -109,3 +128,32 @@ def _print_protocol_figures(ds: Dataset, dataset: str) -> None:
         f"full {ds.manifest.id} test protocol ({ds.n_episodes('test')} episodes) of nearest "
         f"frontier, fresh process, start-up included: {seconds:.2f} s"
     )
+
+
+def _scaling(out: Path, steps: int | None, quick: bool) -> None:
+    """Each classic baseline on cluttered maps of growing size: a line per point as it is
+    measured, then a table of team-steps per second with each baseline's growth exponent."""
+    from benchmark.harness.submission import SubmissionError
+    from benchmark.perf import scaling as sc
+
+    sizes = sc.SIZES[:2] if quick else sc.SIZES
+    budget = steps or (20 if quick else sc.STEP_BUDGET)
+    try:
+        folders = sc.classic_baselines(PACKAGE_ROOT / "baselines")
+        points = sc.measure_scaling(
+            folders, sizes, budget, progress=lambda p: stdout.print(
+                f"{p.baseline} {p.side}x{p.side}: {p.team_steps} team-steps in "
+                f"{p.seconds:.2f} s, {p.per_second:,.0f} team-steps/s"
+            ),
+        )  # fmt: skip
+    except SubmissionError as exc:
+        raise fail(str(exc)) from None
+    table = Table(title=f"team-steps per second by map size (first {budget} team-steps)")
+    for column in ("baseline", *(f"{s}x{s}" for s in sizes), "k (cost ~ side^k)"):
+        table.add_column(column, justify="left" if column == "baseline" else "right")
+    for name, group in sc.by_baseline(points).items():
+        k = sc.growth_exponent(group)
+        table.add_row(name, *(f"{p.per_second:,.0f}" for p in group), f"{k:.2f}")
+    stdout.print(table)
+    for path in sc.write_scaling(points, budget, sc.SEED, out):
+        stdout.print(f"wrote {path}")

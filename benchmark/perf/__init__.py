@@ -1,4 +1,5 @@
 """Speed measurements: ``simulator`` (team-steps per second of the simulator and the runner's
-overhead, ``mre-bench perf``) and ``tracks`` (per track and map size, ``mre-bench dataset speed``).
+overhead, ``mre-bench perf``), ``scaling`` (every classic baseline's cost against map size,
+``mre-bench perf --scaling``) and ``tracks`` (per track and map size, ``mre-bench dataset speed``).
 Built on everything below the command line; imported only by it.
 """
