@@ -15,6 +15,10 @@ class UnknownDatasetError(DatasetError):
 
 
 class StrictModel(BaseModel):
-    """A model a person may write: unknown fields are errors, values never change once made."""
+    """A model a person may write: unknown fields are errors, values never change once made.
 
-    model_config = ConfigDict(extra="forbid", frozen=True, use_attribute_docstrings=True)
+    The fields' docstrings are for readers only: pydantic's ``use_attribute_docstrings`` would
+    parse this package's source on every import (about 0.1 s of every command that loads a
+    dataset) for descriptions nothing reads."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)

@@ -110,6 +110,29 @@ def _play_in_worker(key: EpisodeKey) -> Played:
     return _PLAYER.play(key)
 
 
+def load_kernels(ds: Dataset, key: EpisodeKey) -> None:
+    """Load numba's compiled kernels (the simulator's and the planning helpers policies call)
+    in this process, so that forked workers inherit them: loaded once before the fork instead of
+    once in every worker's first episode. Runs no policy code: the robots of ``key``'s world
+    ask to stay where they are for one step.
+    """
+    from benchmark.api import planning
+    from benchmark.api.policy import Action
+    from benchmark.sim.episode import make_world
+
+    try:
+        spec = ds.episode(key)
+        world = make_world(spec)
+        world.play([Action.to(cell) for cell in spec.starts], [None] * len(spec.starts))
+        local_map, cell = world.observe(0).local_map, spec.starts[0]
+    except Exception:  # whatever it is, the episode itself reports it, as before
+        return
+    planning.nearest_frontier(local_map, cell)
+    planning.path_distances(local_map, cell)
+    planning.information_gain(local_map, [cell])
+    planning.is_frontier(local_map, cell)
+
+
 # ------------------------------------------------------------------------------ executors
 
 
@@ -129,7 +152,10 @@ def _local(player_args: PlayerArgs, keys: list[EpisodeKey], workers: int, ds: Da
     # milliseconds (spawn, where fork is missing, loads them again).
     global _FORKED_DATASET
     _FORKED_DATASET = ds
-    context = get_context("fork" if hasattr(os, "fork") else "spawn")
+    forking = hasattr(os, "fork")
+    if forking:
+        load_kernels(ds, keys[0])
+    context = get_context("fork" if forking else "spawn")
     pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
                                initargs=(*player_args, os.getpid()))  # fmt: skip
     try:
