@@ -1,6 +1,7 @@
 """A contribution made by CONTRIBUTING.md's steps passes the pull-request check and leaves main
 green: its folder lints, imports only the public interface, and its record is one `score`
-accepts beside the others."""
+accepts beside the others. On a tiny frozen track of 8 episodes, so that the check's full
+sandboxed replay takes seconds (on usar-v1 it replays 480 episodes, minutes)."""
 
 from __future__ import annotations
 
@@ -10,11 +11,14 @@ from pathlib import Path
 
 import pytest
 from architecture import submission_violations
+from test_dataset_cli import TINY_SPEC
 from test_pr_check import commit, make_repo
 from typer.testing import CliRunner
 
 from benchmark import PACKAGE_ROOT
 from benchmark.cli.app import app
+from benchmark.dataset import build_dataset
+from benchmark.dataset.store import ENV_EXTRA
 from benchmark.harness import sandbox
 from benchmark.harness.pr_check import main as pr_check_main
 from benchmark.scoring.scores import score
@@ -34,8 +38,11 @@ def mre_bench(*args: object) -> str:
 
 
 def test_the_documented_steps_pass_the_check_and_keep_main_green(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    build_dataset(TINY_SPEC, tmp_path / "datasets" / TINY_SPEC.id)
+    monkeypatch.setenv(ENV_EXTRA, str(tmp_path / "datasets"))
+    track = TINY_SPEC.id
     repo, base = make_repo(tmp_path / "repo")
     # 2. the folder: a copy of Nearest Frontier under its own name, with a README
     folder = repo / "submissions" / NAME
@@ -51,7 +58,7 @@ def test_the_documented_steps_pass_the_check_and_keep_main_green(
     assert submission_violations(folder) == []
     # 4. check, 5. the full protocol into the folder's runs/, 6. verify in the sandbox
     mre_bench("check", folder)
-    mre_bench("run", folder, "--out", folder / "runs" / "usar-v1-test", "--workers", "2")
+    mre_bench("run", folder, "--dataset", track, "--out", folder / "runs" / f"{track}-test")
     mre_bench("verify", folder, "--isolated", "--sample", "4")
     # 8. the pull request: that folder and nothing else
     commit(repo, "add my_frontier")
