@@ -28,6 +28,8 @@ import numpy as np
 from benchmark.api.policy import Action, Observation, RobotContext, describe
 from benchmark.harness.submission import load_factory
 
+# Paths inside the sandbox, not the host's (bubblewrap mounts them): where the seed of the numba
+# cache is mounted read-only, and the writable cache in the episode's private /tmp.
 NUMBA_SEED = "/run/mre-numba"
 NUMBA_CACHE = "/tmp/numba-cache"
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import benchmark
+from benchmark.harness.policy_host import NUMBA_CACHE, NUMBA_SEED
 
 PACKAGE = Path(benchmark.__file__).resolve().parent
 
@@ -42,10 +43,6 @@ PACKAGE_PARTS = (
     "harness/submission.py",
     "dme_drl",
 )
-
-# Inside the sandbox: where the seed of the numba cache is mounted, and the writable cache.
-NUMBA_SEED = "/run/mre-numba"
-NUMBA_CACHE = "/tmp/numba-cache"
 
 
 class SandboxUnavailable(RuntimeError):
