@@ -228,10 +228,7 @@ class IsolatedRunner:
             error = play(world, _RemoteTeam(self))
         for box in self.sandboxes:
             box.end_episode(self.setup_timeout)
-        self.outputs = {
-            robot: box.output.take() if box.alive() else box.output.take_all()
-            for robot, box in enumerate(self.sandboxes)
-        }
+        self.outputs = {robot: box.output.take() for robot, box in enumerate(self.sandboxes)}
         return finish(world, error, record_maps)
 
 

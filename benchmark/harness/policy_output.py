@@ -55,7 +55,8 @@ class OutputCapture:
                         return
 
     def take(self) -> str:
-        """Everything printed since the last call (the pipe drained first), as text."""
+        """Everything printed since the last call (the pipe drained first, unless the sandbox
+        is gone and :meth:`close` drained it), as text."""
         with self._lock:
             if self._open:
                 self._read_available()
@@ -65,10 +66,6 @@ class OutputCapture:
                 text += f"{self.cap} bytes per episode]\n"
             self._kept, self._dropped = bytearray(), 0
         return text
-
-    def take_all(self) -> str:
-        """The same, once the process is gone: what it printed before it went."""
-        return self.take()
 
     def close(self) -> None:
         with self._lock:
