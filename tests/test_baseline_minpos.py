@@ -9,7 +9,9 @@ from types import ModuleType
 import numpy as np
 import pytest
 from helpers import QUIET, HandSpec, grid, quiet_schedule, scan_index
+from recorded import observations
 
+from benchmark.api.planning import frontier_mask, path_distances
 from benchmark.api.policy import Action, Cell, Observation, PolicyFactory, RobotContext
 from benchmark.api.protocol import Rules
 from benchmark.dataset import load_dataset
@@ -96,15 +98,37 @@ def test_minpos_splits_two_robots_that_nearest_frontier_sends_to_the_same_fronti
 
 def test_ranks_count_closer_teammates_and_equal_distances_go_to_the_smaller_id() -> None:
     minpos_ranks = minpos_module().minpos_ranks
-    local = np.array([[F, F, F, F, F, U]], dtype=np.int8)
+    # A corridor (row 1) under an unknown row: each of its free cells is a frontier.
+    local = np.array([[U] * 6, [F, F, F, F, F, U]], dtype=np.int8)
     # Robots 0 and 1 share column 2, robot 2 is at column 4.
-    rank0, own0 = minpos_ranks(local, 0, (0, 2), [(1, (0, 2)), (2, (0, 4))])
-    rank1, _ = minpos_ranks(local, 1, (0, 2), [(0, (0, 2)), (2, (0, 4))])
-    assert own0[0].tolist()[:5] == [2, 1, 0, 1, 2] and np.isinf(own0[0, 5])
+    rows, cols, rank0, own0 = minpos_ranks(local, 0, (1, 2), [(1, (1, 2)), (2, (1, 4))])
+    _, _, rank1, _ = minpos_ranks(local, 1, (1, 2), [(0, (1, 2)), (2, (1, 4))])
+    assert rows.tolist() == [1] * 5 and cols.tolist() == [0, 1, 2, 3, 4]
+    assert own0.tolist() == [2, 1, 0, 1, 2]
     # Robot 2 is closer at column 4 only: at column 3 it ties, and it has the larger id.
-    assert rank0[0].tolist()[:5] == [0, 0, 0, 0, 1]
+    assert rank0.tolist() == [0, 0, 0, 0, 1]
     # Robot 0 ties robot 1 everywhere and has the smaller id: it counts at every column.
-    assert rank1[0].tolist()[:5] == [1, 1, 1, 1, 2]
+    assert rank1.tolist() == [1, 1, 1, 1, 2]
+
+
+def test_ranks_are_the_plain_count_over_path_distances_on_real_maps(usar) -> None:
+    module = minpos_module()
+    comm100 = [c.name for c in usar.conditions].index("comm-100")
+    key = [k for k in usar.episode_keys("test") if k.condition == comm100][7]
+    seen = observations(factory("minpos"), usar.episode(key))
+    for obs in seen[::3]:
+        positions = enumerate(obs.teammate_positions)
+        mates = [(m, cell) for m, cell in positions if m != obs.robot and cell is not None]
+        rows, cols, rank, own = module.minpos_ranks(obs.local_map, obs.robot, obs.position, mates)
+        fr, fc = np.nonzero(frontier_mask(obs.local_map))
+        assert rows.tolist() == fr.tolist() and cols.tolist() == fc.tolist()
+        want_own = path_distances(obs.local_map, obs.position)
+        want = np.zeros(obs.local_map.shape, dtype=np.int64)
+        for mate, cell in mates:
+            d = path_distances(obs.local_map, cell)
+            want += (d < want_own) | ((d == want_own) & (mate < obs.robot))
+        assert np.array_equal(own, want_own[fr, fc]) and np.array_equal(rank, want[fr, fc])
+    assert len(seen) > 100
 
 
 def test_a_teammate_never_met_is_ignored_and_minpos_goes_to_its_nearest_frontier() -> None:

@@ -58,23 +58,26 @@ def observe(local_map: np.ndarray, robot: int, cells: list[tuple[int, int] | Non
 # ---------------------------------------------------------------- value iteration, by hand
 
 
+def graph(local: np.ndarray, h: int, w: int, dvf: ModuleType) -> np.ndarray:
+    """The state graph's move table of a flat map."""
+    return dvf.state_graph(local, h, w, dvf.MOVE_DR, dvf.MOVE_DC)[2]
+
+
 def test_value_iteration_on_a_corridor_decays_by_gamma_per_step(dvf_policy) -> None:
     # A 1 x 5 corridor with reward 1 only at its east end and no action failure: the best policy
     # walks east and stays, so V(col) = gamma ** (4 - col) / (1 - gamma).
     dvf = dvf_policy.dvf
-    local = np.zeros(5, dtype=np.int8)
-    nb = dvf.neighbour_table(local, 1, 5, dvf.MOVE_DR, dvf.MOVE_DC)
+    nb = graph(np.zeros(5, dtype=np.int8), 1, 5, dvf)
     reward = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
     for gamma in (0.5, 0.95):
-        v, sweeps = dvf.value_iteration(nb, reward, gamma, 0.0, 1e-12, 1000)
+        v, backups = dvf.value_iteration(nb, reward, gamma, 0.0, 1e-12, 1000)
         expected = gamma ** (4 - np.arange(5)) / (1 - gamma)
         np.testing.assert_allclose(v, expected, rtol=1e-9)
-        assert sweeps < 10  # exact after the values have crossed the corridor once
+        assert backups < 10 * 5  # exact after the values have crossed the corridor once
     # Obstacles are not states: a wall in the middle cuts the reward off.
-    walled = np.array([0, 0, 1, 0, 0], dtype=np.int8)
-    nb = dvf.neighbour_table(walled, 1, 5, dvf.MOVE_DR, dvf.MOVE_DC)
-    v, _ = dvf.value_iteration(nb, reward, 0.5, 0.0, 1e-12, 1000)
-    np.testing.assert_allclose(v, [0.0, 0.0, 0.0, 1.0, 2.0])
+    nb = graph(np.array([0, 0, 1, 0, 0], dtype=np.int8), 1, 5, dvf)
+    v, _ = dvf.value_iteration(nb, np.array([0.0, 0.0, 0.0, 1.0]), 0.5, 0.0, 1e-12, 1000)
+    np.testing.assert_allclose(v, [0.0, 0.0, 1.0, 2.0])
 
 
 def test_value_iteration_models_the_action_failure(dvf_policy) -> None:
@@ -82,7 +85,7 @@ def test_value_iteration_models_the_action_failure(dvf_policy) -> None:
     # neighbour. V2 = 1 / (1 - g); col 0 has one neighbour, so V0 = g V1; col 1 moving east:
     # V1 = g ((1 - p) V2 + p (V0 + V2) / 2), hence V1 = g V2 (1 - p / 2) / (1 - g^2 p / 2).
     dvf = dvf_policy.dvf
-    nb = dvf.neighbour_table(np.zeros(3, dtype=np.int8), 1, 3, dvf.MOVE_DR, dvf.MOVE_DC)
+    nb = graph(np.zeros(3, dtype=np.int8), 1, 3, dvf)
     g, p = 0.9, 0.1
     v, _ = dvf.value_iteration(nb, np.array([0.0, 0.0, 1.0]), g, p, 1e-13, 5000)
     v2 = 1 / (1 - g)
@@ -92,15 +95,84 @@ def test_value_iteration_models_the_action_failure(dvf_policy) -> None:
     assert dvf_policy.greedy_move(q) == E
 
 
+def bellman_residual(dvf: ModuleType, nb, reward, v, gamma: float, p_fail: float) -> float:
+    """max over states of |backup(V) - V| / |V|: 0 at the exact solution."""
+    q = np.array([dvf.action_values(i, v, nb, reward, gamma, p_fail).max() for i in range(v.size)])
+    return float(np.max(np.abs(q - v) / np.maximum(np.abs(v), 1e-300)))
+
+
+def random_mdp(dvf: ModuleType, rng: np.random.Generator, side: int = 24):
+    """A cluttered map's state graph and a reward with gains and a teammate's negative part."""
+    local = (rng.random(side * side) < 0.25).astype(np.int8)
+    _, states, nb = dvf.state_graph(local, side, side, dvf.MOVE_DR, dvf.MOVE_DC)
+    m = states.size
+    reward = np.where(rng.random(m) < 0.1, rng.integers(1, 30, m), 0).astype(np.float64)
+    reward -= 2.0 * rng.random(m) * (rng.random(m) < 0.2)
+    return local, states, nb, reward
+
+
+def test_value_iteration_from_any_lower_bound_reaches_the_solution(dvf_policy) -> None:
+    # Values only rise, so a start below the solution (however far) must end at it, and a
+    # worklist with no seeds must leave the start alone.
+    dvf = dvf_policy.dvf
+    rng = np.random.default_rng(3)
+    _, _, nb, reward = random_mdp(dvf, rng)
+    m = nb.shape[0]
+    cold, _ = dvf.value_iteration(nb, reward, 0.5, 0.1, 1e-9, 500)
+    assert bellman_residual(dvf, nb, reward, cold, 0.5, 0.1) < 1e-8
+    for v0 in (cold - rng.exponential(50, m), reward / 0.5 - rng.exponential(1e-3, m)):
+        warm, backups = dvf.value_iteration_from(
+            *dvf.neighbour_lists(nb), reward, v0, np.arange(m), 0.5, 0.1, 1e-9, 500 * m
+        )
+        assert backups < 500 * m
+        np.testing.assert_allclose(warm, cold, rtol=1e-7, atol=1e-12)
+    v0 = cold - 1.0
+    np.testing.assert_array_equal(
+        dvf.value_iteration_from(
+            *dvf.neighbour_lists(nb), reward, v0, np.arange(0), 0.5, 0.1, 1e-9, 10
+        )[0],
+        v0,
+    )
+
+
+def test_the_carried_over_start_is_below_the_new_solution(dvf_policy) -> None:
+    # The warm start lowers last step's values by a bound on how far a changed MDP can lower
+    # them (rewards fell, new cells joined); it must stay below the new solution, or value
+    # iteration, which only rises, would keep the stale excess. Checked over random changes.
+    dvf, start = dvf_policy.dvf, dvf_policy.warm_start
+    tol = (0.5, 0.1, 1e-9)  # gamma, p_fail, rtol
+    rng = np.random.default_rng(11)
+    for trial in range(20):
+        local, states, nb, reward = random_mdp(dvf, rng)
+        n = local.size
+        was, old_v, old_r = np.zeros(n, bool), np.zeros(n), np.zeros(n)
+        old, _ = dvf.value_iteration(nb, reward, 0.5, 0.1, 1e-9, 500)
+        start.remember(states, old, reward, was, old_v, old_r)
+        # The next map: a few obstacles become free (new states), gains collected or newly
+        # seen, and a teammate's repulsion moved.
+        grown = local.copy()
+        grown[rng.choice(np.flatnonzero(local == 1), 5, replace=False)] = 0
+        _, new_states, new_nb = dvf.state_graph(grown, 24, 24, dvf.MOVE_DR, dvf.MOVE_DC)
+        k = new_states.size
+        new_reward = old_r[new_states] * (rng.random(k) < 0.7)
+        new_reward -= 3.0 * rng.random(k) * (rng.random(k) < 0.1)
+        new_reward += rng.integers(1, 40, k) * (rng.random(k) < 0.05)  # newly seen gain
+        new_reward[~was[new_states]] = rng.integers(0, 20, int((~was[new_states]).sum()))
+        exact, _ = dvf.value_iteration(new_nb, new_reward, 0.5, 0.1, 1e-12, 1000)
+        v0, seeds = start.carry_over(new_states, was, old_v, old_r, new_reward, new_nb, *tol)
+        assert np.all(v0 <= exact + 1e-7 * np.abs(exact) + 1e-12), trial
+        lists = dvf.neighbour_lists(new_nb)
+        warm, _ = dvf.value_iteration_from(*lists, new_reward, v0, seeds, 0.5, 0.1, 1e-9, 10**6)
+        np.testing.assert_allclose(warm, exact, rtol=1e-6, atol=1e-12)
+
+
 def test_a_teammate_is_spread_over_the_cells_it_could_have_reached(dvf_policy) -> None:
     dvf = dvf_policy.dvf
-    open_map = np.zeros(25, dtype=np.int8)  # 5 x 5, all known free
-    nb = dvf.neighbour_table(open_map, 5, 5, dvf.MOVE_DR, dvf.MOVE_DC)
+    nb = graph(np.zeros(25, dtype=np.int8), 5, 5, dvf)  # 5 x 5, all known free
     p = dvf.occupancy(nb, 2 * 5 + 2, 1).reshape(5, 5)  # seen last step at the centre
     np.testing.assert_allclose(p[1:4, 1:4], 1 / 9)
     assert p.sum() == pytest.approx(1.0) and (p > 0).sum() == 9
-    corridor = np.zeros(9, dtype=np.int8)  # 1 x 9: two steps reach 5 cells
-    nb = dvf.neighbour_table(corridor, 1, 9, dvf.MOVE_DR, dvf.MOVE_DC)
+    nb = graph(np.zeros(9, dtype=np.int8), 1, 9, dvf)  # 1 x 9: two steps reach 5 cells
     np.testing.assert_allclose(dvf.occupancy(nb, 4, 2), [0, 0, 0.2, 0.2, 0.2, 0.2, 0.2, 0, 0])
 
 
@@ -190,6 +262,47 @@ def test_a_cell_hidden_behind_an_unknown_obstacle_leaves_the_gain_after_misses(d
         gains.append(robot.last_plan.gain[1, 0])
     assert gains == [1, 1, 0, 0]  # left out after MISSES = 3 scans from the cell
     assert robot.last_plan.gain[1, 1] == 2  # other cells still count both unknown cells
+
+
+# ---------------------------------------------------------------- carried between decisions
+
+
+def test_what_a_robot_carries_between_decisions_matches_a_solve_from_scratch(
+    dvf_policy, monkeypatch
+) -> None:
+    # Each robot updates its gains only near cells that changed and starts value iteration from
+    # its last values. Along real episodes (40x40 floor plans, with failures, teammates met
+    # and lost), every decision's gains must equal a from-scratch information gain exactly and
+    # its values a cold solve's within a small multiple of the solver's tolerance (1e-6): the
+    # teammates' values enter the reward, so their errors add up.
+    from benchmark.api.planning import information_gain
+
+    solve, dvf = dvf_policy.solve, dvf_policy.dvf
+    checked = {"decisions": 0, "mates": 0}
+
+    def checking_solve(local_map, position, teammates, params, sensor_range, misses, gains, warm):
+        plan = solve(local_map, position, teammates, params, sensor_range, misses, gains, warm)
+        cells = [(int(s // local_map.shape[1]), int(s % local_map.shape[1])) for s in plan.states]
+        np.testing.assert_array_equal(gains.gain[plan.states], information_gain(local_map, cells))
+        cold = solve(local_map, position, teammates, params, sensor_range, misses)
+        np.testing.assert_array_equal(cold.state_gain, plan.state_gain)
+        # Relative to the size of the backup's terms (reward, neighbours' values): where a
+        # teammate's negative repulsion nearly cancels them, a value is tiny, its error not.
+        flat = np.ascontiguousarray(local_map, dtype=np.int8).ravel()
+        nb = dvf.state_graph(flat, *local_map.shape, dvf.MOVE_DR, dvf.MOVE_DC)[2]
+        size = np.abs(cold.state_value)
+        near = np.where(nb >= 0, size[nb], 0.0).max(axis=1)
+        scale = size + np.abs(cold.state_reward) + near + 1e-12
+        assert np.all(np.abs(plan.state_value - cold.state_value) <= 1e-4 * scale)
+        checked["decisions"] += 1
+        checked["mates"] += bool(teammates)
+        return plan
+
+    monkeypatch.setattr(dvf_policy, "solve", checking_solve)
+    floorplan = load_dataset("floorplan-v1")
+    for key in floorplan.episode_keys("test")[7::151]:
+        assert run_episode(dvf_policy.make_policy, floorplan.episode(key)).error is None
+    assert checked["decisions"] > 1000 and checked["mates"] > 100
 
 
 # ---------------------------------------------------------------- usar-v1 episodes

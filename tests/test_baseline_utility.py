@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from helpers import QUIET, HandSpec, grid, quiet_schedule
 
-from benchmark.api.geometry import line_cells
+from benchmark.api.geometry import interior_table, line_cells
 from benchmark.api.planning import frontier_cells, nearest_frontier
 from benchmark.api.policy import Observation
 from benchmark.api.protocol import Rules
@@ -38,8 +38,8 @@ def policy_module() -> ModuleType:
 
 
 @pytest.fixture(scope="module")
-def visibility_module(policy_module: ModuleType) -> ModuleType:
-    return sys.modules[policy_module.__name__.rsplit(".", 1)[0] + ".visibility"]
+def kernels_module(policy_module: ModuleType) -> ModuleType:
+    return sys.modules[policy_module.__name__.rsplit(".", 1)[0] + ".kernels"]
 
 
 # A 3-row hall with a door at column 3: from (1, 6) the door cell (1, 3) is a frontier 3 moves
@@ -104,13 +104,14 @@ def test_assignment_ties_go_to_the_smaller_robot_and_target(policy_module: Modul
 
 
 def test_visibility_between_targets_follows_the_protocols_line_of_sight(
-    visibility_module: ModuleType,
+    kernels_module: ModuleType,
 ) -> None:
     rng = np.random.default_rng(7)
     local = rng.choice(np.array([-1, 0, 1], dtype=np.int8), size=(12, 12), p=[0.3, 0.5, 0.2])
     rows, cols = np.divmod(np.arange(local.size), local.shape[1])
+    tables = interior_table(4)
     for source in [(0, 0), (5, 6), (11, 3), (6, 11)]:
-        seen = visibility_module.visible_from(local, source, rows, cols, 4)
+        seen = kernels_module.visible_from(local.ravel(), 12, *source, rows, cols, 4, *tables)
         for cell, got in zip(zip(rows.tolist(), cols.tolist(), strict=True), seen, strict=True):
             near = max(abs(cell[0] - source[0]), abs(cell[1] - source[1])) <= 4
             between = line_cells(source, cell)[1:-1]

@@ -29,6 +29,8 @@ from benchmark.leaderboard import build_from_scores
 from benchmark.leaderboard.builder import method_page, slug
 from benchmark.scoring.scores import Scores, read_scores
 
+pytestmark = pytest.mark.slow  # each page opened in a real browser: seconds a page
+
 ROOT = Path(__file__).resolve().parents[1]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 FLAGS = (

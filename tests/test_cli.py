@@ -57,7 +57,8 @@ def test_episode_mistakes_are_clear_errors(args: list[str], message: str) -> Non
 
 def test_episode_of_a_broken_submission_names_the_file_and_field(tmp_path: Path) -> None:
     (tmp_path / "submission.toml").write_text('name = "x"\nversion = "1"\nauthors = ["a"]\n')
-    result = runner.invoke(app, ["episode", str(tmp_path)])
+    # Wide, so that the path is never cut across lines (a temporary folder's depth varies).
+    result = runner.invoke(app, ["episode", str(tmp_path)], env={"COLUMNS": "400"})
     assert result.exit_code == 2
     text = " ".join(result.output.split())
     assert "submission.toml" in text and "description" in text and "entry_point" in text
@@ -80,8 +81,9 @@ def test_episode_of_a_policy_that_breaks_the_interface_exits_1(tmp_path: Path) -
     assert "robot 0 at step 1: act() returned str, not an Action" in " ".join(result.output.split())
 
 
+@pytest.mark.slow
 def test_perf_quick_prints_every_figure() -> None:
     result = runner.invoke(app, ["perf", "--quick"])
     assert result.exit_code == 0, result.output
-    for label in ("random walk", "nearest frontier", "200x200", "start-up, median of 5"):
+    for label in ("random walk", "nearest frontier", "200x200", "DME-DRL", "start-up, median of 5"):
         assert label in result.output

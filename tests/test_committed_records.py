@@ -49,6 +49,7 @@ def test_committed_record_verifies(record: Path) -> None:
     assert verdict.checked == 4
 
 
+@pytest.mark.slow
 def test_every_committed_record_is_scored() -> None:
     """A record `score` would refuse (not the full protocol, a second record of a method on a
     track, a name that disagrees) drops its method from the published site, so it fails here, and

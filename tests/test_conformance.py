@@ -83,6 +83,7 @@ def test_the_check_finds_the_bundled_baselines() -> None:
     assert {"nearest_frontier", "random_walk"} <= {p.name for p in BASELINES}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("folder", BASELINES, ids=[p.name for p in BASELINES])
 def test_every_bundled_baseline_passes_the_check(folder: Path) -> None:
     report = check_submission(folder)
@@ -155,6 +156,7 @@ def test_wrong_sha256_of_a_weights_file_is_named(tmp_path: Path) -> None:
     assert expected in detail
 
 
+@pytest.mark.slow
 def test_listed_weights_with_the_right_sha256_pass(tmp_path: Path) -> None:
     data = b"weights"
     manifest = MANIFEST_TEXT + f'[files]\n"w.bin" = "{hashlib.sha256(data).hexdigest()}"\n'
@@ -193,6 +195,7 @@ def test_policy_that_returns_an_invalid_action_names_robot_and_step(tmp_path: Pa
     assert "robot 2 at step 3: move 12 is not in 0..8" in detail
 
 
+@pytest.mark.slow
 def test_policy_that_hangs_is_stopped_and_named(tmp_path: Path) -> None:
     policy = "import time\n" + STAY.replace(
         "        return Action.stay()",
@@ -224,6 +227,7 @@ def make_policy(ctx):
 """
 
 
+@pytest.mark.slow
 def test_policy_seeded_from_the_os_fails_determinism(tmp_path: Path) -> None:
     report = check_submission(write_submission(tmp_path, NONDETERMINISTIC))
     determinism = report.item(DETERMINISM)
@@ -295,6 +299,7 @@ builtins._mre_probe_ran_here = True  # visible to any code of the process that i
 )
 
 
+@pytest.mark.slow
 def test_untrusted_mode_runs_no_submission_code_in_this_process(tmp_path: Path) -> None:
     import builtins
 
@@ -310,6 +315,7 @@ def test_untrusted_mode_runs_no_submission_code_in_this_process(tmp_path: Path) 
         vars(builtins).pop("_mre_probe_ran_here", None)
 
 
+@pytest.mark.slow
 def test_untrusted_mode_reports_an_import_error_from_the_sandbox(tmp_path: Path) -> None:
     folder = write_submission(tmp_path, "import not_a_module_anyone_has\n" + STAY)
     report = check_submission(folder, untrusted=True)
@@ -319,6 +325,7 @@ def test_untrusted_mode_reports_an_import_error_from_the_sandbox(tmp_path: Path)
     assert [item.name for item in report.items] == [MANIFEST, FILES, ENTRY_POINT]
 
 
+@pytest.mark.slow
 def test_untrusted_mode_fails_a_bad_action_and_nondeterminism(tmp_path: Path) -> None:
     bad = STAY.replace(
         "        return Action.stay()",
@@ -344,6 +351,7 @@ def _other() -> None:  # a second command, so "check" stays a subcommand as in m
     pass
 
 
+@pytest.mark.slow
 def test_check_command_prints_each_item_and_sets_the_exit_code(tmp_path: Path) -> None:
     runner = CliRunner()
     good = runner.invoke(cli, ["check", str(BASELINES[0])])

@@ -25,10 +25,13 @@ from benchmark.scoring.scores import score
 
 NAME = "my_frontier"
 
-pytestmark = pytest.mark.skipif(
-    sandbox.sandbox_problem() is not None and not os.environ.get("CI"),
-    reason="the pull-request check needs the sandbox",
-)
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        sandbox.sandbox_problem() is not None and not os.environ.get("CI"),
+        reason="the pull-request check needs the sandbox",
+    ),
+]
 
 
 def mre_bench(*args: object) -> str:

@@ -40,6 +40,7 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+@pytest.mark.slow
 def test_same_seed_gives_the_same_weights_and_another_seed_others(tmp_path: Path) -> None:
     a = train(SMALL, tmp_path / "a", seed=5, episodes=3)
     train(SMALL, tmp_path / "b", seed=5, episodes=3)
@@ -50,6 +51,7 @@ def test_same_seed_gives_the_same_weights_and_another_seed_others(tmp_path: Path
     assert (tmp_path / "a" / LOG_NAME).read_bytes() == (tmp_path / "b" / LOG_NAME).read_bytes()
 
 
+@pytest.mark.slow
 def test_an_interrupted_run_resumes_to_the_same_weights(tmp_path: Path) -> None:
     train(SMALL, tmp_path / "whole", seed=2, episodes=4)
     train(SMALL, tmp_path / "parts", seed=2, episodes=2)
@@ -92,6 +94,7 @@ def test_running_out_of_time_is_not_terminal_but_completing_the_map_is(tmp_path:
     assert done[-1] and not done[:-1].any()
 
 
+@pytest.mark.slow
 def test_smoke_a_few_episodes_of_training_then_evaluation_as_a_submission(tmp_path: Path) -> None:
     """Train briefly, ship the weights into a copy of the baseline, run and compare it."""
     train(SMALL, tmp_path / "run", seed=0, episodes=3)
@@ -202,6 +205,7 @@ def test_training_configuration_errors_name_the_file_and_field(tmp_path: Path) -
         assert load_config(ROOT / "baselines" / "dme_drl" / track).dataset == track
 
 
+@pytest.mark.slow
 def test_a_tensorboard_log_is_written_when_asked(tmp_path: Path) -> None:
     train(SMALL, tmp_path, seed=0, episodes=2, tensorboard=True)
     events = list((tmp_path / "tensorboard").glob("events.out.tfevents.*"))

@@ -148,6 +148,7 @@ def _tiny_track(env: pytest.MonkeyPatch, tmp_path: Path) -> Path:
     return public
 
 
+@pytest.mark.slow
 def test_heldout_end_to_end(env: pytest.MonkeyPatch, tmp_path: Path) -> None:
     public_records = _tiny_track(env, tmp_path)
     rounds, ho, records = tmp_path / "heldout.toml", tmp_path / "ho", tmp_path / "ho-records"
@@ -214,6 +215,7 @@ def _as_heldout(entry: Entry, extra_steps: float) -> Entry:
     return entry.model_copy(update={"dataset": "usar-v1-heldout-v1", "conditions": conditions})
 
 
+@pytest.mark.slow
 def test_a_method_much_better_on_public_maps_is_flagged(tmp_path: Path) -> None:
     public = _usar(read_scores(PACKAGE_ROOT / "leaderboard" / "scores.json"))
     memoriser, honest = (next(e for e in public.entries if e.name == n) for n in BASELINES)
@@ -236,6 +238,7 @@ def test_a_method_much_better_on_public_maps_is_flagged(tmp_path: Path) -> None:
     assert f'<span class="tag warn">flagged</span> {memoriser.name}:' in section
 
 
+@pytest.mark.slow
 def test_a_site_without_heldout_results_is_unchanged(tmp_path: Path) -> None:
     public = _usar(read_scores(PACKAGE_ROOT / "leaderboard" / "scores.json"))
     plain = build_from_scores(public, tmp_path / "plain", tmp_path, 0).parent

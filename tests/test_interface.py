@@ -160,6 +160,7 @@ def hunt_in_process() -> list[str]:
     ]
 
 
+@pytest.mark.slow
 def test_isolated_policy_finds_no_world_anywhere_in_its_process(snoop_submission: Path) -> None:
     spec = small_spec(t_max=6)
     # In this process an EpisodeSpec is alive, so an in-process hunt would find it...
@@ -204,6 +205,7 @@ def test_isolated_and_in_process_runs_are_identical() -> None:
     assert remote.trajectory.digest() == local.trajectory.digest()
 
 
+@pytest.mark.slow
 def test_a_policy_is_told_its_dataset_in_process_and_isolated(tmp_path: Path) -> None:
     """Trained methods choose their weights by ``ctx.dataset``: it must reach them both ways."""
     import dataclasses
@@ -231,6 +233,7 @@ def test_a_policy_is_told_its_dataset_in_process_and_isolated(tmp_path: Path) ->
     assert remote.trajectory.digest() == local.trajectory.digest()
 
 
+@pytest.mark.slow
 def test_isolated_policy_that_hangs_is_stopped(tmp_path: Path) -> None:
     (tmp_path / "policy.py").write_text(
         "import time\n"
@@ -252,6 +255,7 @@ def test_isolated_policy_that_hangs_is_stopped(tmp_path: Path) -> None:
         assert again.error is None
 
 
+@pytest.mark.slow
 def test_isolated_policy_is_memory_limited(tmp_path: Path) -> None:
     (tmp_path / "policy.py").write_text(
         "class Greedy:\n"
@@ -285,6 +289,7 @@ def test_in_process_mode_is_documented_as_trusted_only() -> None:
     assert found
 
 
+@pytest.mark.slow
 def test_isolated_nonsense_is_judged_like_in_process_nonsense(tmp_path: Path) -> None:
     (tmp_path / "policy.py").write_text(
         "from benchmark.api.policy import Action\n"

@@ -16,13 +16,12 @@ import numpy as np
 import pytest
 import typer
 from matplotlib.figure import Figure
+from shared_inputs import REFERENCE_BASELINES, baseline_records, made_once
 from typer.testing import CliRunner
 
 from benchmark import PACKAGE_ROOT
 from benchmark.cli.leaderboard import app as leaderboard_app
-from benchmark.dataset import load_dataset
 from benchmark.harness.records import PROVENANCE_FILE
-from benchmark.harness.runner import default_options, run_submission
 from benchmark.harness.submission import code_digest, read_manifest
 from benchmark.leaderboard import build, build_from_scores, plot_style, plots
 from benchmark.leaderboard import builder as leaderboard_builder
@@ -45,7 +44,7 @@ from benchmark.scoring.scores import Refusal, Scores, read_scores, score, write_
 from benchmark.sim.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
-BASELINES = ("nearest_frontier", "random_walk")
+BASELINES = REFERENCE_BASELINES
 HOSTILE = ("<script>alert(1)</script>", '"><img src=x onerror=alert(1)>')
 """Text a submission could put in its manifest to attack the page that shows it."""
 
@@ -56,18 +55,15 @@ HOSTILE = ("<script>alert(1)</script>", '"><img src=x onerror=alert(1)>')
 def site_inputs(factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     """(scores file, records root) of both baselines' full usar-v1 test protocol.
 
-    Made once per test session, under the session's base temporary folder, so that this module
-    and ``test_browser.py`` share one set of runs.
+    Made once per test run (:func:`shared_inputs.made_once`), so that this module,
+    ``test_browser.py`` and ``test_scoring.py`` share one set of runs, on whichever worker.
     """
-    base = factory.getbasetemp() / "leaderboard-inputs"
-    scores_path, records = base / "scores.json", base / "records"
-    if not scores_path.is_file():
-        options = default_options(load_dataset("usar-v1"))
-        for name in BASELINES:
-            out = records / name / "runs" / "usar-v1-test"
-            run_submission(ROOT / "baselines" / name, options, out, workers=2)
-        write_scores(score(records), scores_path)
-    return scores_path, records
+    records = baseline_records(factory)
+
+    def write(folder: Path) -> None:
+        write_scores(score(records), folder / "scores.json")
+
+    return made_once(factory, "leaderboard-inputs", write) / "scores.json", records
 
 
 REPLAYS = 1
@@ -76,13 +72,13 @@ larger number picks is :func:`test_replay_choices_are_spread_over_conditions`)."
 
 
 def built_site(factory: pytest.TempPathFactory) -> Path:
-    """The site of :func:`site_inputs`, built once per session."""
+    """The site of :func:`site_inputs`, built once per run."""
     scores_path, records = site_inputs(factory)
-    out = factory.getbasetemp() / "leaderboard-site"
-    index = out / "index.html"
-    if not index.is_file():
-        assert build(scores_path, out, records, replays_per_method=REPLAYS) == index
-    return index
+
+    def write(out: Path) -> None:
+        assert build(scores_path, out, records, replays_per_method=REPLAYS) == out / "index.html"
+
+    return made_once(factory, "leaderboard-site", write) / "index.html"
 
 
 @pytest.fixture(scope="module")

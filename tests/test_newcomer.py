@@ -88,7 +88,7 @@ def test_the_readme_test_command_is_the_one_ci_runs() -> None:
     assert (
         readme_test_command()
         == lines[-1]
-        == "ruff check . && ruff format --check . && mypy && pytest"
+        == "ruff check . && ruff format --check . && mypy && pytest && pytest -m slow"
     )
 
 

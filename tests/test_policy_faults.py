@@ -58,6 +58,7 @@ def test_in_process_faults_fail_their_episode_only(tmp_path: Path, case: str) ->
     assert errors == [f"robot {BAD_ROBOT} at step {BAD_STEP}: {reason}", None, None]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(FAULTS))
 def test_sandboxed_faults_fail_their_episode_only(tmp_path: Path, case: str) -> None:
     snippet, _, fragment = FAULTS[case]
@@ -86,6 +87,7 @@ def test_an_answer_after_a_swallowed_timeout_is_refused(tmp_path: Path) -> None:
     ]
 
 
+@pytest.mark.slow
 def test_check_fails_a_policy_that_exits(tmp_path: Path) -> None:
     exits = misbehaving_policy("raise SystemExit(0)")
     sub = write_submission(tmp_path / "test_submission", policy=exits)

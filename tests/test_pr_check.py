@@ -139,6 +139,7 @@ def test_unchanged_submissions_pass_with_a_message(tmp_path: Path, recorded: Pat
     assert "no submission changed" in done.stdout
 
 
+@pytest.mark.slow
 def test_a_valid_submission_with_its_record_passes(
     tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -152,6 +153,7 @@ def test_a_valid_submission_with_its_record_passes(
     assert "all pass" in out
 
 
+@pytest.mark.slow
 def test_the_replay_reports_its_progress_episode_by_episode(tmp_path: Path, recorded: Path) -> None:
     repo, base = make_repo(tmp_path / "repo")
     add_submission(repo, recorded)
@@ -163,6 +165,7 @@ def test_the_replay_reports_its_progress_episode_by_episode(tmp_path: Path, reco
     assert seen == [(label, done, 4) for done in range(1, 5)]
 
 
+@pytest.mark.slow
 def test_a_submission_without_a_record_fails_saying_what_to_run(
     tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -176,6 +179,7 @@ def test_a_submission_without_a_record_fails_saying_what_to_run(
     assert f"run `mre-bench run submissions/{NAME}`" in out and "commit the run folder" in out
 
 
+@pytest.mark.slow
 def test_a_tampered_record_fails_naming_the_line(
     tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -193,6 +197,7 @@ def test_a_tampered_record_fails_naming_the_line(
     assert f"{EPISODES_FILE}: line 3: field 'checksum' does not match the line" in out
 
 
+@pytest.mark.slow
 def test_code_changed_after_the_record_fails_naming_the_code_digest(
     tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -211,6 +216,7 @@ def test_code_changed_after_the_record_fails_naming_the_code_digest(
     )  # ...not its record
 
 
+@pytest.mark.slow
 def test_code_that_patches_the_checker_cannot_reach_it(
     tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -358,6 +364,7 @@ def make_policy(ctx):
 """
 
 
+@pytest.mark.slow
 def test_a_submission_printing_a_forged_report_fails_the_check(
     tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

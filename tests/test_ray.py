@@ -16,6 +16,7 @@ from benchmark.harness.records import EPISODES_FILE, read_episodes, read_provena
 from benchmark.harness.runner import default_options, run_submission
 
 ray = pytest.importorskip("ray")
+pytestmark = pytest.mark.slow  # a local Ray cluster starts for each test
 
 ROOT = Path(__file__).resolve().parents[1]
 DS = load_dataset("usar-v1")

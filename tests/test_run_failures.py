@@ -227,6 +227,7 @@ ISOLATED_FAILURES = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(ISOLATED_FAILURES))
 def test_an_isolated_policy_that_hangs_or_dies_fails_its_episode_only(
     tmp_path: Path, case: str
@@ -245,6 +246,7 @@ def test_an_isolated_policy_that_hangs_or_dies_fails_its_episode_only(
     assert errors(out) == [failed_at_step_5(reason), None]
 
 
+@pytest.mark.slow
 def test_isolated_policies_that_break_the_interface_fail_their_episodes_only(
     tmp_path: Path,
 ) -> None:
@@ -269,6 +271,7 @@ def test_isolated_policies_that_break_the_interface_fail_their_episodes_only(
     ]
 
 
+@pytest.mark.slow
 def test_an_isolated_policy_over_its_memory_limit_fails_its_episode(tmp_path: Path) -> None:
     sub = write_submission(tmp_path / "sub", policy=misbehaving_policy("bytearray(4 << 30)"))
     options = three_options(starts=["top-left", "top-right"], isolated=True, memory_mb=3072)
@@ -276,6 +279,7 @@ def test_an_isolated_policy_over_its_memory_limit_fails_its_episode(tmp_path: Pa
     assert errors(tmp_path / "out") == [failed_at_step_5("act() raised MemoryError()"), None]
 
 
+@pytest.mark.slow
 def test_an_isolated_run_limits_policy_memory_by_default(tmp_path: Path) -> None:
     check = (
         "import resource\n"

@@ -95,6 +95,7 @@ def test_a_complete_record_is_left_exactly_as_it_is(tmp_path: Path) -> None:
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(
     sandbox.sandbox_problem() is not None and not os.environ.get("CI"),
     reason="no sandbox here",

@@ -335,6 +335,7 @@ def test_a_run_killed_with_sigkill_leaves_no_worker_behind(killed: Killed) -> No
     assert not survivors, f"worker processes {sorted(survivors)} outlived the killed run"
 
 
+@pytest.mark.slow
 def test_ctrl_c_exits_130_with_a_hint_and_leaves_a_valid_prefix(
     mover: Path, sixteen: bytes, tmp_path: Path
 ) -> None:
@@ -530,6 +531,7 @@ def test_verify_replays_and_names_what_differs(six: Path, tmp_path: Path) -> Non
     assert f"episode {json.dumps(list(first.key))}: trajectory differs" in out
 
 
+@pytest.mark.slow
 def test_an_in_process_baseline_run_replays_identically_isolated(tmp_path: Path) -> None:
     nf = ROOT / "baselines" / "nearest_frontier"
     options = default_options(DS, maps=[3], conditions=["comm-50"], replicates=[2])

@@ -23,10 +23,13 @@ from benchmark.sim.episode import run_episode
 ROOT = Path(__file__).resolve().parents[1]
 ENTRY = "policy:make_policy"
 
-pytestmark = pytest.mark.skipif(
-    sandbox.sandbox_problem() is not None and not os.environ.get("CI"),
-    reason=f"no sandbox here: {sandbox.sandbox_problem()}",
-)
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        sandbox.sandbox_problem() is not None and not os.environ.get("CI"),
+        reason=f"no sandbox here: {sandbox.sandbox_problem()}",
+    ),
+]
 
 
 def hostile(folder: Path, attempt: str, setup: str = "") -> Path:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from shared_inputs import baseline_records
 from typer.testing import CliRunner
 
 from benchmark.cli.app import app
@@ -21,13 +22,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def records(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Full-protocol records of the two reference baselines, in a submissions-like tree."""
-    root = tmp_path_factory.mktemp("submissions")
-    options = default_options(load_dataset("usar-v1"))
-    for name in ("nearest_frontier", "random_walk"):
-        out = root / name / "runs" / "usar-v1-test"
-        run_submission(ROOT / "baselines" / name, options, out, workers=2)
-    return root
+    """Full-protocol records of the two reference baselines, in a submissions-like tree: the
+    leaderboard tests' own, played once a run (tests copy it before changing anything)."""
+    return baseline_records(tmp_path_factory)
 
 
 def copy_tree(records: Path, tmp_path: Path) -> Path:

@@ -20,8 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.api.planning import frontier_mask, information_gain, path_distances
+from benchmark.api.planning import frontier_distances, information_gain_at, is_frontier
 from benchmark.api.policy import Action, Cell, Observation, RobotContext
+
+from . import kernels  # numba, cached on disk under the package's stable name
 
 # ----------------------------------------------------------------------------------- parameters
 
@@ -92,11 +94,6 @@ def clear(lists: dict[int, list[Bid]], radius: int) -> dict[int, Bid]:
     return won
 
 
-def beats(claim_bid: float, claimant: int, bid: float, robot: int) -> bool:
-    """A teammate's bid beats ours if higher, or equal and the teammate's id is lower."""
-    return claim_bid > bid or (claim_bid == bid and claimant < robot)
-
-
 # ----------------------------------------------------------------------------------- the policy
 
 
@@ -114,16 +111,57 @@ class Market:
 
     def act(self, obs: Observation) -> Action:
         local = obs.local_map
-        dist = path_distances(local, obs.position)
-        frontier = frontier_mask(local)
-        rows, cols = np.nonzero(frontier & np.isfinite(dist))
-        cells: list[Cell] = list(zip(rows.tolist(), cols.tolist(), strict=True))
+        won_by_others, stale = self.auction(obs)
+        rows, cols, dist = frontier_distances(local, [obs.position])
+        reach = np.isfinite(dist[0])
+        rows, cols = rows[reach], cols[reach]
+        if rows.size == 0:
+            self.announced = []
+            return Action.stay()
+        gains = information_gain_at(local, rows, cols, self.sensor_range)
+        bids = np.round(self.config.revenue_weight * gains - dist[0, reach], 2)
+        ranked = np.lexsort((cols, rows, -bids))  # best bid first, ties to the smaller cell
+
+        chosen = self.choose(rows, cols, bids, ranked, won_by_others, stale)
+        r, c, b = rows[chosen].tolist(), cols[chosen].tolist(), bids[chosen].tolist()
+        self.announced = [((r[i], c[i]), b[i]) for i in range(len(chosen))]
+        return Action.to(self.announced[0][0], message=encode(self.announced))
+
+    def choose(
+        self,
+        rows: np.ndarray,
+        cols: np.ndarray,
+        bids: np.ndarray,
+        ranked: np.ndarray,
+        won_by_others: list[Cell],
+        stale: list[tuple[int, Cell, float]],
+    ) -> np.ndarray:
+        """Indices of the goal, then the other goals to announce: the best goal no teammate won
+        this round or still claims with a better bid (the best of all if every one is taken),
+        then the next best of the same list, each apart from every goal chosen before it."""
+        return kernels.choose(
+            rows,
+            cols,
+            bids,
+            ranked,
+            np.array(won_by_others, dtype=np.int64).reshape(-1, 2),
+            np.array([(j, *cell) for j, cell, _ in stale], dtype=np.int64).reshape(-1, 3),
+            np.array([b for _, _, b in stale], dtype=np.float64),
+            self.me,
+            self.radius,
+            self.config.n_bids,
+        )
+
+    def auction(self, obs: Observation) -> tuple[list[Cell], list[tuple[int, Cell, float]]]:
+        """The auction round over the bids announced last step by us and by those who reached
+        us, and the claims that still hold: (goals teammates won this round, older claims as
+        (teammate, goal, bid))."""
+        local = obs.local_map
 
         def still_open(cell: Cell) -> bool:
             # Unknown to us, or a frontier: a known cell that is no longer a frontier is done.
-            return bool(local[cell] == -1 or frontier[cell])
+            return bool(local[cell] == -1 or is_frontier(local, cell))
 
-        # The auction round over the bids announced last step by us and by those who reached us.
         fresh = {
             j: decode(m, self.shape, self.config.n_bids)
             for j, m in obs.messages.items()
@@ -146,33 +184,7 @@ class Market:
             if obs.step - at <= self.config.claim_ttl and still_open(cell)
         }
         stale = [(j, c, b) for j, (c, b, at) in self.claims.items() if at != obs.step]
-
-        if not cells:
-            self.announced = []
-            return Action.stay()
-        gains = information_gain(local, cells, self.sensor_range)
-        bids = np.round(self.config.revenue_weight * gains - dist[rows, cols], 2).tolist()
-        ranked: list[Bid] = sorted(zip(cells, bids, strict=True), key=lambda b: (-b[1], b[0]))
-
-        def free(bid: Bid) -> bool:
-            cell, value = bid
-            if any(same_goal(cell, c, self.radius) for c in won_by_others):
-                return False
-            return not any(
-                same_goal(cell, c, self.radius) and beats(b, j, value, self.me) for j, c, b in stale
-            )
-
-        open_bids = [b for b in ranked if free(b)]
-        # With every goal taken by a teammate, keep exploring: our own best goal.
-        goal = open_bids[0] if open_bids else ranked[0]
-        announced = [goal]
-        for b in open_bids or ranked:
-            if len(announced) == self.config.n_bids:
-                break
-            if not any(same_goal(b[0], a[0], self.radius) for a in announced):
-                announced.append(b)
-        self.announced = announced
-        return Action.to(goal[0], message=encode(announced))
+        return won_by_others, stale
 
 
 def make_policy(ctx: RobotContext) -> Market:

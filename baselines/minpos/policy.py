@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmark.api.planning import frontier_mask, path_distances
+from benchmark.api.planning import frontier_distances
 from benchmark.api.policy import Action, Observation, RobotContext
 
 MAX_AGE: int | None = None
@@ -30,17 +30,19 @@ def minpos_ranks(
     robot: int,
     position: tuple[int, int],
     teammates: list[tuple[int, tuple[int, int]]],
-) -> tuple[np.ndarray, np.ndarray]:
-    """(rank, own distance), both [H, W]: for each cell, how many teammates are closer than this
-    robot over its own map (a teammate at the same distance counts when its id is smaller), and
-    this robot's own path distance (inf where unreachable).
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, cols, rank, own) over the frontier cells of this robot's map, in (row, col) order:
+    how many teammates are closer to each than this robot over its own map (a teammate at the
+    same distance counts when its id is smaller), and this robot's own path distance (inf where
+    unreachable).
     """
-    own = path_distances(local_map, position)
-    rank = np.zeros(local_map.shape, dtype=np.int64)
-    for mate, cell in teammates:
-        d = path_distances(local_map, cell)
+    sources = [position] + [cell for _, cell in teammates]
+    rows, cols, dist = frontier_distances(local_map, sources)
+    own = dist[0]
+    rank = np.zeros(own.shape, dtype=np.int64)
+    for (mate, _), d in zip(teammates, dist[1:], strict=True):
         rank += (d < own) | ((d == own) & (mate < robot))
-    return rank, own
+    return rows, cols, rank, own
 
 
 class MinPos:
@@ -62,15 +64,15 @@ class MinPos:
         return out
 
     def act(self, obs: Observation) -> Action:
-        frontier = frontier_mask(obs.local_map)
-        rank, own = minpos_ranks(obs.local_map, self.robot, obs.position, self.teammates(obs))
-        cells = np.flatnonzero(frontier.ravel() & np.isfinite(own.ravel()))
+        rows, cols, rank, own = minpos_ranks(
+            obs.local_map, self.robot, obs.position, self.teammates(obs)
+        )
+        cells = np.flatnonzero(np.isfinite(own))
         if cells.size == 0:
             return Action.stay()
-        # Minimal rank, then own distance, then the smaller flat index (row, then column).
-        best = cells[np.lexsort((cells, own.ravel()[cells], rank.ravel()[cells]))[0]]
-        w = obs.local_map.shape[1]
-        return Action.to((int(best // w), int(best % w)))
+        # Minimal rank, then own distance, then the smaller (row, col): cells are in that order.
+        best = cells[np.lexsort((cells, own[cells], rank[cells]))[0]]
+        return Action.to((int(rows[best]), int(cols[best])))
 
 
 def make_policy(ctx: RobotContext) -> MinPos:

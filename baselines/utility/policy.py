@@ -16,13 +16,15 @@ follows its own assignment only. Teammates it has never met are left out. No mes
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import cache
 
 import numpy as np
 
-from benchmark.api.planning import frontier_cells, information_gain, path_distances
+from benchmark.api.geometry import interior_table
+from benchmark.api.planning import frontier_distances, information_gain_at
 from benchmark.api.policy import Action, Cell, Observation, RobotContext
 
-from .visibility import visible_from
+from . import kernels  # numba, cached on disk under the package's stable name
 
 BETA = 0.1
 """Weight of one move of path cost against the unit utility of a target (training sweep)."""
@@ -38,36 +40,45 @@ def assign(
     sensor_range: int,
     beta: float = BETA,
     p_seen: float = P_SEEN,
+    until: int | None = None,
 ) -> dict[int, Cell]:
     """The paper's greedy assignment of frontier targets to ``robots`` ((id, cell) pairs).
 
     Returns each robot's target; a robot that reaches no frontier gets none. Targets may be
     shared (after the discount a target is still a candidate, as in the paper). Ties go to the
-    smaller robot id, then the smaller target (row, col).
+    smaller robot id, then the smaller target (row, col). With ``until`` a robot id, the loop
+    stops once that robot has its target (the later rounds cannot change it).
     """
-    targets = frontier_cells(local_map)
-    if not targets:
-        return {}
     order = sorted(robots)
     ids = [rid for rid, _ in order]
-    rows = np.array([r for r, _ in targets], dtype=np.int64)
-    cols = np.array([c for _, c in targets], dtype=np.int64)
-    cost = np.stack([path_distances(local_map, pos)[rows, cols] for _, pos in order])
-    gain = information_gain(local_map, targets, sensor_range)
+    rows, cols, cost = frontier_distances(local_map, [pos for _, pos in order])
+    if rows.size == 0:
+        return {}
+    gain = information_gain_at(local_map, rows, cols, sensor_range)
     utility = 1.0 + gain / local_map.size
-    reachable = np.isfinite(cost)
-    free = np.ones(len(order), dtype=bool)
-    result: dict[int, Cell] = {}
-    while free.any():
-        score = np.where(reachable & free[:, None], utility[None, :] - beta * cost, -np.inf)
-        best = int(np.argmax(score))  # the first maximum: smaller robot id, then target
-        i, t = divmod(best, len(targets))
-        if score[i, t] == -np.inf:
-            break  # no robot still free reaches any target
-        result[ids[i]] = targets[t]
-        free[i] = False
-        utility[visible_from(local_map, targets[t], rows, cols, sensor_range)] *= 1.0 - p_seen
-    return result
+    stop = ids.index(until) if until in ids else -1
+    target = kernels.greedy_assignment(
+        np.ascontiguousarray(local_map, dtype=np.int8).ravel(),
+        local_map.shape[1],
+        rows,
+        cols,
+        cost,
+        utility,
+        beta,
+        1.0 - p_seen,
+        stop,
+        _tables(sensor_range),
+    )
+    return {
+        rid: (int(rows[t]), int(cols[t]))
+        for rid, t in zip(ids, target.tolist(), strict=True)
+        if t >= 0
+    }
+
+
+@cache
+def _tables(radius: int) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    return (radius, *interior_table(radius))
 
 
 def known_team(obs: Observation, max_age: int | None = MAX_AGE) -> list[tuple[int, Cell]]:
@@ -99,7 +110,9 @@ class UtilityExploration:
 
     def act(self, obs: Observation) -> Action:
         team = known_team(obs, self.max_age)
-        plan = assign(obs.local_map, team, self.sensor_range, self.beta, self.p_seen)
+        plan = assign(
+            obs.local_map, team, self.sensor_range, self.beta, self.p_seen, until=obs.robot
+        )
         target = plan.get(obs.robot)
         return Action.stay() if target is None else Action.to(target)
 

@@ -5,6 +5,9 @@ Thin wrappers over the compiled kernels; costs are in moves (1 cardinal, sqrt 2 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from functools import cache
+
 import numpy as np
 
 from benchmark.api import search
@@ -13,8 +16,10 @@ from benchmark.api.policy import Cell, Observation
 
 __all__ = [
     "frontier_cells",
+    "frontier_distances",
     "frontier_mask",
     "information_gain",
+    "information_gain_at",
     "is_frontier",
     "nearest_frontier",
     "path_distances",
@@ -86,3 +91,37 @@ def frontier_cells(local_map: np.ndarray) -> list[Cell]:
     """The frontier cells of a robot's map, in (row, col) order."""
     rows, cols = np.nonzero(frontier_mask(local_map))
     return list(zip(rows.tolist(), cols.tolist(), strict=True))
+
+
+def frontier_distances(
+    local_map: np.ndarray, sources: Sequence[Cell]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(rows, cols, costs)``: the frontier cells of a robot's map in (row, col) order, and
+    ``costs[i, j]``, the shortest known-free path length in moves from ``sources[i]`` to frontier
+    cell j (inf where unreachable).
+
+    The same numbers as :func:`frontier_cells` and ``path_distances(local_map, source)[rows,
+    cols]`` for each source, in one compiled call: for policies that weigh every frontier by
+    several robots' distances to it.
+    """
+    h, w = local_map.shape
+    flat = np.array([r * w + c for r, c in sources], dtype=np.int64).reshape(-1)
+    cells, cost = search.frontier_distances(_flat(local_map), h, w, flat)
+    out = cost.astype(np.float64) / search.CARD
+    out[cost == search.UNREACHABLE] = np.inf
+    return cells // w, cells % w, out
+
+
+@cache
+def _gain_tables(sensor_range: int) -> tuple[np.ndarray, ...]:
+    offs = offsets(sensor_range)
+    return (offs[:, 0].copy(), offs[:, 1].copy(), *interior_table(sensor_range))
+
+
+def information_gain_at(
+    local_map: np.ndarray, rows: np.ndarray, cols: np.ndarray, sensor_range: int = 4
+) -> np.ndarray:
+    """:func:`information_gain` of the cells ``(rows[i], cols[i])``, given as arrays."""
+    h, w = local_map.shape
+    flat_cells = (np.asarray(rows, dtype=np.int64) * w + np.asarray(cols, dtype=np.int64)).ravel()
+    return search.information_gain(_flat(local_map), h, w, flat_cells, *_gain_tables(sensor_range))

@@ -239,3 +239,86 @@ def information_gain(local, h, w, cells, off_r, off_c, start, in_r, in_c):
                 gain += 1
         out[i] = gain
     return out
+
+
+# ------------------------------------------------- distances from several robots to the frontier
+
+
+@njit(cache=True)
+def _settle_all(pad, ww, source, front, m, dist, q_key, q_cell):
+    """Dijkstra from padded cell ``source`` over free cells of ``pad`` (bordered by obstacles),
+    into ``dist``; it stops once the ``m`` cells flagged in ``front`` are settled.
+
+    With two edge costs, two FIFO queues replace the heap: cells settle in non-decreasing cost,
+    so the costs pushed on each queue (settled cost + that queue's move cost) never decrease and
+    the cheaper head is always the next to settle. Queue 0 holds cardinal moves, queue 1
+    diagonal ones; ``q_key`` and ``q_cell`` are [2, capacity] buffers.
+    """
+    step = (-ww, 1, ww, -1, -ww + 1, ww + 1, ww - 1, -ww - 1)
+    dist[:] = UNREACHABLE
+    dist[source] = 0
+    head = np.zeros(2, dtype=np.int64)
+    tail = np.zeros(2, dtype=np.int64)
+    cell, key, left = source, 0, m
+    while True:
+        if front[cell]:
+            left -= 1
+            if left == 0:
+                return
+        for j in range(8):
+            nb = cell + step[j]
+            q = j >> 2
+            cost = key + (CARD if q == 0 else DIAG)
+            if pad[nb] == 0 and cost < dist[nb]:
+                dist[nb] = cost
+                q_key[q, tail[q]] = cost
+                q_cell[q, tail[q]] = nb
+                tail[q] += 1
+        while True:  # the next cell to settle: the cheaper head, stale entries skipped
+            if head[0] < tail[0] and (head[1] == tail[1] or q_key[0, head[0]] <= q_key[1, head[1]]):
+                q = 0
+            elif head[1] < tail[1]:
+                q = 1
+            else:
+                return
+            key, cell = q_key[q, head[q]], q_cell[q, head[q]]
+            head[q] += 1
+            if key == dist[cell]:
+                break
+
+
+@njit(cache=True)
+def frontier_distances(local, h, w, sources):
+    """The frontier cells of a robot's flat map, row-major (as :func:`frontier_mask` flags them),
+    and ``cost[i, j]``: the shortest known-free path cost from flat cell ``sources[i]`` to
+    frontier cell j, UNREACHABLE where none (the values of :func:`distance_field`).
+    """
+    ww = w + 2
+    pad = np.ones((h + 2) * ww, dtype=np.int8)  # a border of obstacles: no bounds checks
+    for r in range(h):
+        for c in range(w):
+            pad[(r + 1) * ww + c + 1] = local[r * w + c]
+    front = np.zeros(pad.shape[0], dtype=np.bool_)
+    cells = np.empty(h * w, dtype=np.int64)
+    m = 0
+    for r in range(h):
+        for c in range(w):
+            p = (r + 1) * ww + c + 1
+            if pad[p] == 0 and (
+                pad[p - ww - 1] == -1 or pad[p - ww] == -1 or pad[p - ww + 1] == -1
+                or pad[p - 1] == -1 or pad[p + 1] == -1
+                or pad[p + ww - 1] == -1 or pad[p + ww] == -1 or pad[p + ww + 1] == -1
+            ):  # fmt: skip
+                front[p] = True
+                cells[m] = r * w + c
+                m += 1
+    cost = np.empty((sources.shape[0], m), dtype=np.int64)
+    dist = np.empty(pad.shape[0], dtype=np.int64)
+    q_key = np.empty((2, 4 * pad.shape[0] + 1), dtype=np.int64)
+    q_cell = np.empty((2, 4 * pad.shape[0] + 1), dtype=np.int64)
+    for i in range(sources.shape[0] if m > 0 else 0):
+        s = (sources[i] // w + 1) * ww + sources[i] % w + 1
+        _settle_all(pad, ww, s, front, m, dist, q_key, q_cell)
+        for j in range(m):
+            cost[i, j] = dist[(cells[j] // w + 1) * ww + cells[j] % w + 1]
+    return cells[:m].copy(), cost

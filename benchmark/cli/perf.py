@@ -87,6 +87,9 @@ def _rates_table(ds: Dataset, walk: PolicyFactory, nf: PolicyFactory, quick: boo
         row(
             perf.measure(f"nearest frontier, {size}x{size} clutter", nf, sized[: 2 if quick else 4])
         )
+    from benchmark.perf.learned import dme_drl_rate
+
+    row(dme_drl_rate(PACKAGE_ROOT / "baselines" / "dme_drl", quick))
     return table
 
 

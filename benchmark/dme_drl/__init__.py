@@ -1,10 +1,11 @@
 """DME-DRL (He et al. 2020): MADDPG over frontier directions, as bundled in ``baselines/dme_drl``.
 
 ``sectors``: the action (a direction) and the frontier target it selects; ``features``: what the
-actor sees; ``model``: the actor and critic networks; ``controller``: a robot's decision loop,
-shared by training and evaluation; ``replay`` and ``maddpg``: the learning algorithm; ``config``:
-the training configuration; ``train``: the training loop; ``curves``: its plots; ``compare``: the
-learned actor against its untrained and random-direction controls. It trains on
-``benchmark.envs`` and uses the harness, scoring and leaderboard plots; only the command line and
-the bundled ``baselines/dme_drl`` submission import it.
+actor sees; ``model``: the actor and critic networks; ``inference``: the actor's test-time forward
+pass, frame by frame; ``controller``: a robot's decision loop, shared by training and evaluation;
+``replay`` and ``maddpg``: the learning algorithm; ``config``: the training configuration;
+``train``: the training loop; ``curves``: its plots; ``compare``: the learned actor against its
+untrained and random-direction controls. It trains on ``benchmark.envs`` and uses the harness,
+scoring and leaderboard plots; only the command line and the bundled ``baselines/dme_drl``
+submission import it.
 """

@@ -13,15 +13,10 @@ import torch
 from benchmark.api.policy import Action, Observation, Policy, PolicyFactory, RobotContext
 from benchmark.dme_drl.controller import DMEController
 from benchmark.dme_drl.features import DecisionInputs
-from benchmark.dme_drl.model import Actor, decision_logits
+from benchmark.dme_drl.inference import CachedChooser, NumpyActor
+from benchmark.dme_drl.model import Actor
 from benchmark.dme_drl.weights import WEIGHTS_NAME, load_weights
 from benchmark.harness.submission import MANIFEST_NAME, read_manifest
-
-
-def best_direction(actor: Actor, inputs: DecisionInputs) -> int:
-    """The actor's highest-scoring allowed direction (no sampling at test time)."""
-    with torch.no_grad():
-        return int(decision_logits(actor, inputs).argmax(-1).item())
 
 
 class DMERobot:
@@ -37,11 +32,13 @@ class DMERobot:
 
 
 def actor_factory(actors: list[Actor], distance_inputs: bool) -> PolicyFactory:
-    """Robot ``i`` follows ``actors[i]``."""
+    """Robot ``i`` follows ``actors[i]``: its best allowed direction (no sampling at test time),
+    computed frame by frame (``benchmark.dme_drl.inference``), each robot with its own cache."""
+    fast = [NumpyActor.from_actor(a) for a in actors]
 
     def make(ctx: RobotContext) -> DMERobot:
-        actor = actors[ctx.robot]
-        return DMERobot(ctx.shape, lambda inputs: best_direction(actor, inputs), distance_inputs)
+        chooser = CachedChooser(actors[ctx.robot], fast[ctx.robot])
+        return DMERobot(ctx.shape, chooser, distance_inputs)
 
     return make
 
@@ -76,18 +73,19 @@ def shipped_factory(folder: Path) -> PolicyFactory:
     each weights file loaded once, by this factory: a reloaded submission builds a new one."""
     trained_on = read_manifest(folder).trained_on
     table = trained_on if isinstance(trained_on, dict) else {}
-    loaded: dict[Path, tuple[dict, list[Actor]]] = {}
+    loaded: dict[Path, tuple[dict, PolicyFactory]] = {}
 
     def make(ctx: RobotContext) -> Policy:
         weights = track_weights(folder, table, ctx.dataset)
         if weights not in loaded:
             torch.set_num_threads(1)  # one small decision at a time: more threads only add overhead
-            loaded[weights] = load_weights(weights)
-        meta, actors = loaded[weights]
+            meta, actors = load_weights(weights)
+            loaded[weights] = meta, actor_factory(actors, bool(meta["distance_inputs"]))
+        meta, factory = loaded[weights]
         if meta["n_robots"] != ctx.n_robots:
             raise ValueError(
                 f"{weights}: trained for teams of {meta['n_robots']} robots, not {ctx.n_robots}"
             )
-        return actor_factory(actors, bool(meta["distance_inputs"]))(ctx)
+        return factory(ctx)
 
     return make

@@ -1,5 +1,6 @@
 """Speed measurements: ``simulator`` (team-steps per second of the simulator and the runner's
 overhead, ``mre-bench perf``), ``scaling`` (every classic baseline's cost against map size,
-``mre-bench perf --scaling``) and ``tracks`` (per track and map size, ``mre-bench dataset speed``).
+``mre-bench perf --scaling``), ``tracks`` (per track and map size, ``mre-bench dataset speed``)
+and ``learned`` (DME-DRL on floorplan-v1, ``mre-bench perf``).
 Built on everything below the command line; imported only by it.
 """
