@@ -85,5 +85,7 @@ def test_episode_of_a_policy_that_breaks_the_interface_exits_1(tmp_path: Path) -
 def test_perf_quick_prints_every_figure() -> None:
     result = runner.invoke(app, ["perf", "--quick"])
     assert result.exit_code == 0, result.output
-    for label in ("random walk", "nearest frontier", "200x200", "DME-DRL", "start-up, median of 5"):
+    labels = ("random walk", "nearest frontier", "200x200", "DME-DRL", "ExplorationEnv.step",
+              "World.play", "of the bare simulator", "start-up, median of 5")  # fmt: skip
+    for label in labels:
         assert label in result.output

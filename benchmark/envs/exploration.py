@@ -3,32 +3,42 @@
 Each agent observes exactly what a policy observes under protocol v1 (its own map, position, the
 teammates' last known positions and times, whether its last goal was unreachable); ``state()``
 gives a centralised critic every robot's map and position (never the ground truth). Episodes
-are drawn from a dataset split: ``reset(seed=s)`` picks the map, condition, start corner and a
-fresh failure schedule from ``s``; ``options`` may fix any of them.
+are drawn from a dataset split by the environment's generator ``np_random``: ``reset(seed=s)``
+reseeds it, then picks the map, condition, start corner and a fresh failure schedule;
+``reset()`` goes on drawing from it (Gymnasium's seeding); ``options`` may fix any of them.
 
-PettingZoo and Gymnasium are dependencies of the project (DME-DRL trains on this environment).
+The team is observed once per step (:meth:`World.observe_team`); rewards, observations,
+infos and ``state()`` all read that one observation, and :meth:`ExplorationEnv.observe_robot`
+builds a robot's protocol observation at most once a step, when asked. ``docs/env.md``
+describes the whole environment.
 """
 
 from __future__ import annotations
 
-import functools
+import warnings
 from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from benchmark.api.policy import Action, Observation, check_action
+from benchmark.api.policy import Action, Observation
 from benchmark.api.protocol import MOVES
 from benchmark.dataset import Dataset, DatasetError, load_dataset
+from benchmark.envs.actions import to_action
+from benchmark.envs.observations import dict_observations, dict_space, state_array, state_space
+from benchmark.envs.tally import DISTANCES, tally
 from benchmark.sim.episode import EpisodeSpec
-from benchmark.sim.maps import UNKNOWN
-from benchmark.sim.metrics import step_distances
+from benchmark.sim.maps import UNKNOWN, explorable_mask
 from benchmark.sim.schedule import EpisodeKey
-from benchmark.sim.world import World
+from benchmark.sim.world import TeamObservation, World
 
 FRESH_REPLICATES = 1 << 30
 """Training schedules use replicate numbers from here on, apart from the frozen ones."""
+
+OPTION_KEYS = ("map", "condition", "start", "replicate")
+_STAY = Action(0)
 
 
 def agent_name(robot: int) -> str:
@@ -38,14 +48,16 @@ def agent_name(robot: int) -> str:
 class ExplorationEnv(ParallelEnv):
     """Protocol v1 on a dataset split, with the thesis' reward ``w_new * new cells - w_dist * d``.
 
-    Actions are move indices (``Discrete(9)``: 0 stay, then N, NE, ..., NW). A method that
-    decides goals (like DME-DRL) may pass a protocol :class:`~benchmark.api.policy.Action` instead,
-    checked like a policy's: the simulator then routes it exactly as in the benchmark.
+    Actions are move indices (``Discrete(9)``: 0 stay, then N, NE, ..., NW), checked by
+    :mod:`benchmark.envs.actions`. A method that decides goals (like DME-DRL) may pass a
+    protocol :class:`~benchmark.api.policy.Action` instead, checked like a policy's: the
+    simulator then routes it exactly as in the benchmark. An agent left out of ``actions`` stays.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
-        "name": "mre_bench_v1",
-        "render_modes": [],
+        "name": "mre_exploration_v1",
+        "render_modes": ["rgb_array"],
+        "render_fps": 8,
         "is_parallelizable": True,
     }
 
@@ -56,15 +68,28 @@ class ExplorationEnv(ParallelEnv):
         conditions: list[str] | None = None,
         w_new: float = 0.02,
         w_dist: float = 1.0,
+        *,
+        max_cycles: int | None = None,
+        render_mode: str | None = None,
     ) -> None:
         """``conditions`` (default: all of the dataset's) are drawn uniformly at each reset;
-        ``w_new`` and ``w_dist`` weigh newly known cells and distance (thesis: 0.02 and 1)."""
+        ``w_new`` and ``w_dist`` weigh newly known cells and distance (thesis: 0.02 and 1);
+        ``max_cycles`` cuts an episode (truncation) after that many steps (default and at most
+        the rules' ``t_max``); ``render_mode`` is None or ``"rgb_array"``."""
         self.ds = dataset if isinstance(dataset, Dataset) else load_dataset(dataset)
         self.split = split
         names = conditions or [c.name for c in self.ds.conditions]
         self.condition_indices = [self.ds.condition_index(name) for name in names]
         self.w_new, self.w_dist = w_new, w_dist
         rules = self.ds.rules
+        if max_cycles is not None and (isinstance(max_cycles, bool) or max_cycles < 1):
+            raise ValueError(f"max_cycles must be a positive number of steps, got {max_cycles!r}")
+        self.max_cycles = rules.t_max if max_cycles is None else min(int(max_cycles), rules.t_max)
+        """Steps after which an episode is truncated."""
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            modes = self.metadata["render_modes"]
+            raise ValueError(f"render_mode {render_mode!r} is not None or one of {modes}")
+        self.render_mode = render_mode
         self.possible_agents = [agent_name(i) for i in range(rules.n_robots)]
         self.agents: list[str] = []
         try:
@@ -74,8 +99,22 @@ class ExplorationEnv(ParallelEnv):
                 f"{self.ds.manifest.id}: ExplorationEnv needs maps of one shape, but {exc}"
             ) from None
         self._shape = (h, w)
+        self._make_spaces()
+        self._np_random: np.random.Generator | None = None
+        self._np_random_seed: int | None = None
         self._world: World | None = None
-        self._known = np.zeros(rules.n_robots, dtype=np.int64)
+        self._team: TeamObservation | None = None
+        """This step's observation of the team, whose arrays are handed out as observations."""
+        self._maps = np.zeros((0, h, w), dtype=np.int8)
+        self._positions = np.zeros((0, 2), dtype=np.int64)
+        """The env's own copies of the team's maps and positions, which no caller can change."""
+        self._robot_obs: list[Observation | None] = []
+        """Protocol observations of this step, built on demand by observe_robot."""
+        self._known: list[int] = []
+        """Cells each robot's own map knows (obstacles and free, explorable or not)."""
+        self._own_explorable: list[int] = []
+        """Explorable cells each robot's own map knows, for its own coverage."""
+        self._explorable = np.zeros(self._shape, dtype=bool)
         self.spec: EpisodeSpec | None = None
         self.key: EpisodeKey | None = None
         self.last_distance = np.zeros(rules.n_robots)
@@ -88,39 +127,68 @@ class ExplorationEnv(ParallelEnv):
 
     # ------------------------------------------------------------------------------ spaces
 
-    @functools.cache  # noqa: B019  (one space object per agent, as PettingZoo requires)
-    def observation_space(self, agent: str) -> spaces.Space:
-        h, w = self._shape
+    def _make_spaces(self) -> None:
+        """One space object per agent, built once: PettingZoo asks for the same object on
+        every call (and a library may seed it)."""
         n, t_max = len(self.possible_agents), self.ds.rules.t_max
-        return spaces.Dict(
-            {
-                "local_map": spaces.Box(-1, 1, shape=(h, w), dtype=np.int8),
-                "position": spaces.Box(0, max(h, w) - 1, shape=(2,), dtype=np.int64),
-                "teammate_positions": spaces.Box(-1, max(h, w) - 1, shape=(n, 2), dtype=np.int64),
-                "teammate_seen_at": spaces.Box(-1, t_max, shape=(n,), dtype=np.int64),
-                "goal_unreachable": spaces.Discrete(2),
-            }
-        )
+        self.observation_spaces = {
+            a: dict_space(self._shape, n, t_max) for a in self.possible_agents
+        }
+        self.action_spaces = {a: spaces.Discrete(len(MOVES)) for a in self.possible_agents}
+        self._state_space = state_space(self._shape, n)
 
-    @functools.cache  # noqa: B019
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self.observation_spaces[agent]
+
     def action_space(self, agent: str) -> spaces.Space:
-        return spaces.Discrete(len(MOVES))
+        return self.action_spaces[agent]
 
     @property
     def state_space(self) -> spaces.Box:
-        h, w = self._shape
-        return spaces.Box(-1, 1, shape=(2 * len(self.possible_agents), h, w), dtype=np.int8)
+        return self._state_space
+
+    # ------------------------------------------------------------------------------ seeding
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The generator that draws episodes; seeded from OS entropy on first use if no seed
+        was given (as Gymnasium's ``Env.np_random``)."""
+        if self._np_random is None:
+            self._np_random, self._np_random_seed = seeding.np_random()
+        return self._np_random
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        self._np_random, self._np_random_seed = value, -1
+
+    @property
+    def np_random_seed(self) -> int:
+        """The seed of ``np_random`` (-1 if a generator was set directly)."""
+        if self._np_random_seed is None:
+            self.np_random  # noqa: B018  (draws the seed, as Gymnasium does)
+        assert self._np_random_seed is not None
+        return self._np_random_seed
 
     # ------------------------------------------------------------------------------ episodes
 
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Any], dict[str, Any]]:
-        """Draw an episode from ``seed`` (the map, condition, start, and a fresh schedule), or
-        take ``options`` keys ``map``, ``condition`` (a name), ``start`` (a corner) and
-        ``replicate`` (a frozen one reproduces the benchmark's episode exactly)."""
-        rng = np.random.default_rng(seed)
+        """Draw an episode from ``np_random`` (reseeded first with ``seed``, if given): the map,
+        condition, start and a fresh schedule; or take ``options`` keys ``map``, ``condition``
+        (a name), ``start`` (a corner) and ``replicate`` (a frozen one reproduces the
+        benchmark's episode exactly)."""
+        if seed is not None:
+            # default_rng(seed) is exactly the generator reset(seed) has always drawn from.
+            self._np_random = np.random.default_rng(seed)
+            self._np_random_seed = int(seed) if isinstance(seed, int | np.integer) else -1
+        rng = self.np_random
         options = options or {}
+        unknown = sorted(set(options) - set(OPTION_KEYS))
+        if unknown:
+            warnings.warn(
+                f"reset options {unknown} are ignored (known: {OPTION_KEYS})", stacklevel=2
+            )
         map_index = int(options.get("map", rng.integers(self.ds.split_size(self.split))))
         if "condition" in options:
             condition = self.ds.condition_index(options["condition"])
@@ -132,56 +200,61 @@ class ExplorationEnv(ParallelEnv):
         self.key = EpisodeKey(self.split, map_index, condition, start, replicate)
         spec = self.spec = self.ds.episode(self.key, fresh=True)
         self._world = World(spec.grid, spec.starts, spec.rules, spec.schedule(), spec.sight)
+        self._explorable = explorable_mask(spec.grid)
         self.agents = list(self.possible_agents)
-        self._known = np.array([self._count_known(i) for i in range(len(self.agents))])
-        return self._observations(), {a: {} for a in self.agents}
+        self._observe(placement=True)
+        return self._observations(), self._infos()
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         world = self._world
         if world is None or not self.agents:
             raise RuntimeError("call reset() before step()")
-        step = world.step + 1
-        chosen = [
-            check_action(a, self._shape, robot, step) if isinstance(a, Action) else Action(int(a))
-            for robot, a in enumerate(actions.get(agent, 0) for agent in self.possible_agents)
-        ]
-        before = world.positions()
+        chosen = self._actions(actions, world.step + 1)
+        known_before = self._known
         world.play(chosen, [None] * len(chosen))
-        after = world.positions()
-        moved = self.last_distance = step_distances(np.stack([before, after]))[1]
-        rewards = {}
-        for i, agent in enumerate(self.possible_agents):
-            known = self._count_known(i)
-            rewards[agent] = float(self.w_new * (known - self._known[i]) - self.w_dist * moved[i])
-            self._known[i] = known
+        self._observe()
+        rewards = self._rewards(known_before, self.last_distance.tolist())
         complete = world.coverage >= 1.0
-        out_of_time = world.step >= world.rules.t_max and not complete
-        terminations = dict.fromkeys(self.agents, bool(complete))
-        truncations = dict.fromkeys(self.agents, bool(out_of_time))
-        observations = self._observations()
-        infos: dict[str, dict] = {a: {} for a in self.agents}
+        # t_max bounds an episode whatever max_cycles is set to (PettingZoo's tests set it).
+        out_of_time = not complete and (world.done or world.step >= self.max_cycles)
+        terminations = dict.fromkeys(self.agents, complete)
+        truncations = dict.fromkeys(self.agents, out_of_time)
+        observations, infos = self._observations(), self._infos()
         if complete or out_of_time:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
         """Every robot's own map, then a mask of each robot's cell: int8[2N, H, W]."""
-        world = self._require_world()
-        n = len(self.possible_agents)
-        h, w = self._shape
-        out = np.zeros((2 * n, h, w), dtype=np.int8)
-        for i in range(n):
-            obs = world.observe(i)
-            out[i] = obs.local_map
-            out[n + i][obs.position] = 1
-        return out
+        self._require_team()
+        return state_array(self._maps, self._positions)
 
     def observe_robot(self, robot: int) -> Observation:
-        """The full protocol observation of one robot (messages included), for wrappers."""
-        return self._require_world().observe(robot)
+        """The full protocol observation of one robot (messages included), for wrappers; built
+        once a step, then shared (its arrays are read-only)."""
+        world = self._require_world()
+        obs = self._robot_obs[robot]
+        if obs is None:
+            obs = self._robot_obs[robot] = world.observe(robot)
+        return obs
+
+    def render(self) -> np.ndarray | None:
+        """uint8[H, W, 3] with ``render_mode="rgb_array"``: the team's known area, frontiers,
+        paths and links, drawn as the episode GIFs are (``docs/figures.md``); None otherwise."""
+        if self.render_mode is None:
+            warnings.warn("render() without a render_mode draws nothing", stacklevel=2)
+            return None
+        world = self._require_world()
+        from benchmark.render.gif import episode_frame  # matplotlib loads only for rendering
+
+        assert self.spec is not None
+        self._require_team()
+        known = (self._maps != UNKNOWN).any(axis=0)
+        return episode_frame(self.spec.grid, world.trajectory(), known)
 
     def close(self) -> None:
         self._world = None
+        self._team = None
 
     # ------------------------------------------------------------------------------ helpers
 
@@ -190,22 +263,69 @@ class ExplorationEnv(ParallelEnv):
             raise RuntimeError("call reset() first")
         return self._world
 
-    def _count_known(self, robot: int) -> int:
-        return int((self._require_world().observe(robot).local_map != UNKNOWN).sum())
+    def _require_team(self) -> TeamObservation:
+        if self._team is None:
+            raise RuntimeError("call reset() first")
+        return self._team
+
+    def _observe(self, placement: bool = False) -> None:
+        """The one observation of the team for the coming step, what each map knows, and how
+        far each robot moved (``last_distance``; 0 at placement)."""
+        team = self._team = self._require_world().observe_team()
+        before = team.positions if placement else self._positions
+        self._maps, self._positions = team.local_maps.copy(), team.positions.copy()
+        self._robot_obs = [None] * len(self.possible_agents)
+        known, own, self.last_distance = tally(
+            self._maps, self._explorable, before, self._positions, DISTANCES
+        )
+        self._known, self._own_explorable = known.tolist(), own.tolist()
+
+    def _actions(self, actions: dict[str, Any], step: int) -> list[Action]:
+        """Every robot's checked action (a stay if its agent is left out)."""
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict by agent, got {type(actions).__name__}")
+        stray = [a for a in actions if a not in self.action_spaces]
+        if stray:
+            raise ValueError(f"actions for unknown agents {stray} (agents: {self.possible_agents})")
+        return [
+            to_action(agent, actions[agent], robot, self._shape, step)
+            if agent in actions
+            else _STAY
+            for robot, agent in enumerate(self.possible_agents)
+        ]
+
+    def _rewards(self, known_before: list[int], moved: list[float]) -> dict[str, float]:
+        """The thesis' reward of each robot: newly known cells of its own map, less distance."""
+        w_new, w_dist, known = self.w_new, self.w_dist, self._known
+        return {
+            agent: float(w_new * (known[i] - known_before[i]) - w_dist * moved[i])
+            for i, agent in enumerate(self.possible_agents)
+        }
 
     def _observations(self) -> dict[str, dict[str, Any]]:
-        world = self._require_world()
-        out = {}
-        for i, agent in enumerate(self.possible_agents):
-            obs = world.observe(i)
-            out[agent] = {
-                "local_map": np.array(obs.local_map),
-                "position": np.array(obs.position, dtype=np.int64),
-                "teammate_positions": np.array(
-                    [p if p is not None else (-1, -1) for p in obs.teammate_positions],
-                    dtype=np.int64,
-                ),
-                "teammate_seen_at": np.array(obs.teammate_seen_at, dtype=np.int64),
-                "goal_unreachable": int(obs.goal_unreachable),
+        return dict(zip(self.possible_agents, dict_observations(self._require_team()), strict=True))
+
+    def _infos(self) -> dict[str, dict[str, Any]]:
+        """Per agent: its own and the team's coverage, whom it exchanged maps with in the step
+        (bool[N] by robot id), whether its move was blocked or its action failed, and whether
+        its goal was unreachable. Fixed keys and shapes, so libraries can build specs from
+        them."""
+        world, team = self._require_world(), self._require_team()
+        collided, failed = world.step_faults()
+        coverage, cells = world.coverage, world.n_explorable
+        n = len(self.possible_agents)
+        partners = np.zeros((n, n), dtype=bool)
+        for i, mates in enumerate(team.exchanged_with):
+            if mates:
+                partners[i, list(mates)] = True
+        return {
+            agent: {
+                "own_coverage": self._own_explorable[i] / cells,
+                "team_coverage": coverage,
+                "exchanged_with": partners[i],
+                "collided": collided[i],
+                "action_failed": failed[i],
+                "goal_unreachable": team.goal_unreachable[i],
             }
-        return out
+            for i, agent in enumerate(self.possible_agents)
+        }

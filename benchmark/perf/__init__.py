@@ -1,6 +1,7 @@
 """Speed measurements: ``simulator`` (team-steps per second of the simulator and the runner's
 overhead, ``mre-bench perf``), ``scaling`` (every classic baseline's cost against map size,
-``mre-bench perf --scaling``), ``tracks`` (per track and map size, ``mre-bench dataset speed``)
-and ``learned`` (DME-DRL on floorplan-v1, ``mre-bench perf``).
+``mre-bench perf --scaling``), ``tracks`` (per track and map size, ``mre-bench dataset speed``),
+``learned`` (DME-DRL on floorplan-v1, ``mre-bench perf``) and ``environment`` (the PettingZoo
+environment against the simulator it wraps, ``mre-bench perf``).
 Built on everything below the command line; imported only by it.
 """

@@ -117,6 +117,22 @@ def save_episode_gif(
     write_gif(frames, path, fps, (*exact, FRONTIER) if frontiers else exact)
 
 
+def episode_frame(
+    grid: np.ndarray, traj: Trajectory, known: np.ndarray, *, frontiers: bool = True
+) -> np.ndarray:
+    """uint8[H, W, 3]: the replay's frame of the trajectory's last step, the team knowing
+    ``known`` (bool[H, W]), drawn as :func:`save_episode_gif` draws it (for an environment's
+    ``render()``)."""
+    grid = np.asarray(grid)
+    check_episode(grid, traj)
+    known = np.asarray(known, dtype=bool)
+    if known.shape != grid.shape:
+        raise ValueError(f"known must have the map's shape {grid.shape}, got {known.shape}")
+    look = _Look(shades_for(grid, under_paths=True), frontiers, None, None, False)
+    with figure_style():
+        return _Replay.draw(grid, traj, look).frame(len(traj.known) - 1, known)
+
+
 def _known_area(
     grid: np.ndarray,
     traj: Trajectory,

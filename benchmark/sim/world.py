@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from types import MappingProxyType
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -45,6 +45,37 @@ def _check_inputs(
         got = getattr(schedule, name).shape
         if len(got) != len(shape) or got[0] < t or got[1:] != shape[1:]:
             raise ValueError(f"schedule.{name} has shape {got}, these rules need {shape}")
+
+
+def _check_indices(actions: Sequence[Action], shape: tuple[int, int]) -> None:
+    """Refuse a move outside the move table or a goal outside the map, which the compiled
+    kernels would index with (numba does not check bounds)."""
+    h, w = shape
+    for i, action in enumerate(actions):
+        goal = action.goal
+        if goal is None and not 0 <= action.move < len(search.DR):
+            raise ValueError(f"robot {i}: move {action.move!r} is not in 0..{len(search.DR) - 1}")
+        if goal is not None and not (0 <= goal[0] < h and 0 <= goal[1] < w):
+            raise ValueError(f"robot {i}: goal {goal!r} is outside the {h}x{w} map")
+
+
+class TeamObservation(NamedTuple):
+    """Every robot's observation at once, as arrays (fresh copies): what ``N`` calls of
+    :meth:`World.observe` hold, the messages aside, for learners that take a whole team (a
+    named tuple: built every step, cheaper than a frozen dataclass)."""
+
+    step: int
+    """The step about to be played (1, 2, ...)."""
+    local_maps: np.ndarray
+    """int8[N, H, W]: each robot's own map."""
+    positions: np.ndarray
+    """int64[N, 2]."""
+    teammate_positions: np.ndarray
+    """int64[N, N, 2]: where robot i last knew robot j to be ((-1, -1): never met; own: now)."""
+    teammate_seen_at: np.ndarray
+    """int64[N, N]: the step of that position (-1: never met; own: the current step)."""
+    exchanged_with: tuple[tuple[int, ...], ...]
+    goal_unreachable: tuple[bool, ...]
 
 
 class World:
@@ -148,6 +179,24 @@ class World:
             goal_unreachable=self._unreachable[robot],
         )
 
+    def observe_team(self) -> TeamObservation:
+        """Every robot's observation for the coming step, at once and cheaper than ``N``
+        :meth:`observe` calls (the same content, messages aside)."""
+        n = self.rules.n_robots
+        mates = self._seen_pos.copy()
+        mates.reshape(n * n, 2)[:: n + 1] = self._pos  # the diagonal: each robot's own entry
+        at = self._seen_at.copy()
+        at.reshape(n * n)[:: n + 1] = self.step
+        return TeamObservation(
+            step=self.step + 1,
+            local_maps=self._maps.reshape(-1, *self.shape).copy(),
+            positions=self._pos.copy(),
+            teammate_positions=mates,
+            teammate_seen_at=at,
+            exchanged_with=tuple(self._partners),
+            goal_unreachable=tuple(self._unreachable),
+        )
+
     def replay_maps(self) -> tuple[np.ndarray, np.ndarray | None]:
         """For pictures after the episode: every robot's map (int8[N, H, W]) and, if recorded,
         the team's known cells after each step (bool[S, H, W]). Copies; never for policies."""
@@ -164,6 +213,11 @@ class World:
     def positions(self) -> np.ndarray:
         """int64[N, 2]: every robot's cell now (a copy); cheaper than a whole trajectory."""
         return self._pos.copy()
+
+    def step_faults(self) -> tuple[list[bool], list[bool]]:
+        """For the step just played (all False at placement), by robot: whose move an obstacle
+        or the map's edge blocked, and whose action failed. Cheaper than a whole trajectory."""
+        return self._rec_collisions[self.step].tolist(), self._rec_act_failed[self.step].tolist()
 
     def trajectory(self) -> Trajectory:
         """What has been recorded so far, steps 0 .. current."""
@@ -184,9 +238,11 @@ class World:
     # -------------------------------------------------------------------------------- dynamics
 
     def play(self, actions: Sequence[Action], messages: Sequence[str | None]) -> None:
-        """Play one step with already validated actions and encoded messages."""
+        """Play one step with already validated actions and encoded messages (a move or goal
+        the kernels cannot index is still refused, with a ValueError, whoever the caller)."""
         if self.done:
             raise RuntimeError("the episode is over")
+        _check_indices(actions, self.shape)
         self.step += 1
         t = self.step
         h, w = self.shape

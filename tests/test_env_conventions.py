@@ -1,0 +1,175 @@
+"""The environment follows the Farama conventions: PettingZoo's own tests (AEC and parallel),
+the versioned module, metadata, stable spaces, rendering and Gymnasium's seeding."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import data_equivalence
+from pettingzoo import AECEnv
+from pettingzoo.test import api_test, max_cycles_test, render_test, seed_test, state_test
+
+import benchmark.envs
+from benchmark.dataset import load_dataset
+from benchmark.envs import ExplorationEnv, mre_exploration_v1
+from benchmark.envs.exploration import FRESH_REPLICATES
+from benchmark.sim.schedule import EpisodeKey
+
+DS = load_dataset("usar-v1")
+
+
+def _env(**kwargs: object) -> AECEnv:
+    return mre_exploration_v1.env(dataset=DS, **kwargs)
+
+
+def test_the_versioned_module_and_the_package_give_both_forms() -> None:
+    par = mre_exploration_v1.parallel_env(dataset=DS)
+    assert isinstance(par, ExplorationEnv)
+    assert isinstance(benchmark.envs.env(dataset=DS), AECEnv)
+    assert benchmark.envs.parallel_env is mre_exploration_v1.parallel_env
+    assert (
+        par.metadata["name"] == "mre_exploration_v1" == mre_exploration_v1.__name__.split(".")[-1]
+    )
+    assert par.metadata["render_modes"] == ["rgb_array"] and par.metadata["render_fps"] > 0
+    assert _env().metadata["name"] == "mre_exploration_v1"
+
+
+def test_pettingzoo_aec_api_test() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # api_test passes an option no environment knows
+        api_test(_env(), num_cycles=200)
+
+
+def test_pettingzoo_aec_seed_test() -> None:
+    seed_test(_env, num_cycles=150)
+
+
+def test_pettingzoo_max_cycles_test() -> None:
+    """PettingZoo's test calls ``mod.parallel_env(max_cycles=4)`` and ``mod.env(max_cycles=4)``
+    on the module itself; the dataset keyword is left at its default, ``usar-v1``."""
+    max_cycles_test(mre_exploration_v1)
+
+
+def test_pettingzoo_state_test() -> None:
+    state_test(_env(), mre_exploration_v1.parallel_env(dataset=DS))
+
+
+def test_pettingzoo_render_test() -> None:
+    """render_test builds its first env with ``render_mode="human"`` only to read
+    ``metadata["render_modes"]``; there is no human mode (no window on a headless machine), so
+    that one call gets None, and every declared mode is then tested as PettingZoo does."""
+
+    def make(render_mode: str | None = None) -> AECEnv:
+        declared = mre_exploration_v1.metadata["render_modes"]
+        return _env(render_mode=render_mode if render_mode in declared else None)
+
+    render_test(make)
+
+
+def test_render_draws_the_team_s_episode_so_far() -> None:
+    env = ExplorationEnv(DS, render_mode="rgb_array")
+    env.reset(seed=2)
+    first = env.render()
+    for _ in range(15):
+        env.step({a: 3 for a in env.agents})
+    later = env.render()
+    assert isinstance(first, np.ndarray) and isinstance(later, np.ndarray)
+    assert first.dtype == np.uint8 and first.ndim == 3 and first.shape[2] == 3
+    assert first.shape == later.shape and not np.array_equal(first, later)
+    plain = ExplorationEnv(DS)
+    plain.reset(seed=2)
+    with pytest.warns(UserWarning, match="without a render_mode"):
+        assert plain.render() is None
+
+
+def test_an_unknown_render_mode_or_max_cycles_is_refused_with_its_value() -> None:
+    with pytest.raises(
+        ValueError, match=r"render_mode 'human' is not None or one of \['rgb_array'\]"
+    ):
+        ExplorationEnv(DS, render_mode="human")
+    with pytest.raises(ValueError, match="max_cycles must be a positive number of steps, got 0"):
+        ExplorationEnv(DS, max_cycles=0)
+
+
+def test_max_cycles_truncates_and_t_max_bounds_it() -> None:
+    env = ExplorationEnv(DS, max_cycles=5)
+    env.reset(seed=0)
+    for step in range(1, 6):
+        *_, truncations, _ = env.step({})
+        assert all(truncations.values()) == (step == 5)
+    assert env.agents == []
+    assert ExplorationEnv(DS, max_cycles=10**6).max_cycles == DS.rules.t_max
+
+
+def test_space_objects_are_stable_and_each_agent_has_its_own() -> None:
+    env = ExplorationEnv(DS)
+    a, b = env.possible_agents[:2]
+    assert env.observation_space(a) is env.observation_space(a)
+    assert env.action_space(a) is env.action_space(a)
+    assert env.state_space is env.state_space
+    assert env.observation_space(a) is not env.observation_space(b)
+    assert env.action_space(a) is not env.action_space(b)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space(a) is env.observation_spaces[a]
+    assert env.observation_space(a).contains(obs[a])
+
+
+def _keys(env: ExplorationEnv, seeds: list[int | None]) -> list[EpisodeKey | None]:
+    out = []
+    for seed in seeds:
+        env.reset(seed=seed)
+        out.append(env.key)
+    return out
+
+
+def test_a_seed_fixes_the_whole_sequence_of_episodes_after_it() -> None:
+    """Gymnasium's seeding: ``reset(seed=s)`` seeds ``np_random``, ``reset()`` goes on with it."""
+    seeds: list[int | None] = [7, None, None, None]
+    first = _keys(ExplorationEnv(DS), seeds)
+    assert first == _keys(ExplorationEnv(DS), seeds)
+    assert len(set(first)) == 4  # reset() draws on, never the seeded episode again
+    env = ExplorationEnv(DS)
+    assert _keys(env, [3, None, 7, None, None, None])[2:] == first  # a reseed starts afresh
+    assert isinstance(env.np_random, np.random.Generator) and env.np_random_seed == 7
+
+
+def test_rollouts_after_unseeded_resets_repeat_with_the_seed() -> None:
+    def rollout(env: ExplorationEnv) -> list:
+        out = []
+        for seed in (11, None, None):
+            obs, _ = env.reset(seed=seed)
+            for t in range(20):
+                obs, rewards, *_ = env.step({a: (t + i) % 9 for i, a in enumerate(env.agents)})
+            out.append((obs, rewards))
+        return out
+
+    assert data_equivalence(rollout(ExplorationEnv(DS)), rollout(ExplorationEnv(DS)))
+
+
+def test_an_explicit_seed_draws_what_it_always_drew() -> None:
+    """``reset(seed=s)`` is the map, condition, start and replicate of ``default_rng(s)`` drawn
+    in that order, as before the generator persisted (DME-DRL's training relies on it)."""
+    env = ExplorationEnv(DS)
+    for seed in (0, 5, 2**40):
+        env.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        expected = EpisodeKey(
+            "train",
+            int(rng.integers(DS.split_size("train"))),
+            int(rng.choice(env.condition_indices)),
+            int(rng.integers(4)),
+            int(FRESH_REPLICATES + rng.integers(1 << 30)),
+        )
+        assert env.key == expected
+
+
+def test_before_any_seed_one_entropy_generator_is_made_and_continued() -> None:
+    env = ExplorationEnv(DS)
+    env.reset()
+    generator = env.np_random
+    env.reset()
+    assert env.np_random is generator and env.np_random_seed >= 0
+    env.np_random = np.random.default_rng(1)
+    assert env.np_random_seed == -1
