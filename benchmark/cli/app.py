@@ -12,6 +12,7 @@ import typer
 from benchmark.cli.check import check_command
 from benchmark.cli.console import err, styled
 from benchmark.cli.dataset import app as dataset_app
+from benchmark.cli.env import app as env_app
 from benchmark.cli.episode import episode
 from benchmark.cli.heldout import app as heldout_app
 from benchmark.cli.leaderboard import app as leaderboard_app
@@ -28,6 +29,7 @@ app = typer.Typer(
 )
 app.add_typer(dataset_app, name="dataset", help="List, inspect, verify and rebuild datasets.")
 app.command(name="check")(check_command)
+app.add_typer(env_app, name="env", help="The PettingZoo environment: its rewards' returns.")
 app.command(name="train")(train_command)
 app.command(name="train-compare")(compare_command)
 app.add_typer(leaderboard_app, name="leaderboard", help="Build the static leaderboard site.")

@@ -101,7 +101,7 @@ class Trainer:
         self.config, self.out, self.seed, self.device = config, out, seed, device
         torch.set_num_threads(config.threads)
         self.env = ExplorationEnv(config.dataset, config.split, config.conditions,
-                                  config.w_new, config.w_dist)  # fmt: skip
+                                  config.w_new, config.w_dist, reward="thesis")  # fmt: skip
         self.n = len(self.env.possible_agents)
         self.shape = self.env.shape
         self.n_extras = n_extras(self.n, config.distance_inputs)

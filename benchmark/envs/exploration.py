@@ -28,6 +28,7 @@ from benchmark.api.protocol import MOVES
 from benchmark.dataset import Dataset, DatasetError, load_dataset
 from benchmark.envs.actions import to_action
 from benchmark.envs.observations import dict_observations, dict_space, state_array, state_space
+from benchmark.envs.rewards import Reward, StepChange, make_reward
 from benchmark.envs.tally import DISTANCES, tally
 from benchmark.sim.episode import EpisodeSpec
 from benchmark.sim.maps import UNKNOWN, explorable_mask
@@ -46,7 +47,7 @@ def agent_name(robot: int) -> str:
 
 
 class ExplorationEnv(ParallelEnv):
-    """Protocol v1 on a dataset split, with the thesis' reward ``w_new * new cells - w_dist * d``.
+    """Protocol v1 on a dataset split, with a named reward (:mod:`benchmark.envs.rewards`).
 
     Actions are move indices (``Discrete(9)``: 0 stay, then N, NE, ..., NW), checked by
     :mod:`benchmark.envs.actions`. A method that decides goals (like DME-DRL) may pass a
@@ -66,21 +67,23 @@ class ExplorationEnv(ParallelEnv):
         dataset: str | Dataset = "usar-v1",
         split: str = "train",
         conditions: list[str] | None = None,
-        w_new: float = 0.02,
-        w_dist: float = 1.0,
+        w_new: float | None = None,
+        w_dist: float | None = None,
         *,
+        reward: str | Reward | None = None,
         max_cycles: int | None = None,
         render_mode: str | None = None,
     ) -> None:
         """``conditions`` (default: all of the dataset's) are drawn uniformly at each reset;
-        ``w_new`` and ``w_dist`` weigh newly known cells and distance (thesis: 0.02 and 1);
+        ``reward`` is a name in :data:`~benchmark.envs.rewards.REWARDS` or a reward object;
+        ``w_new``, ``w_dist`` weigh the thesis reward (0.02, 1), chosen if ``reward`` is not;
         ``max_cycles`` cuts an episode (truncation) after that many steps (default and at most
         the rules' ``t_max``); ``render_mode`` is None or ``"rgb_array"``."""
         self.ds = dataset if isinstance(dataset, Dataset) else load_dataset(dataset)
         self.split = split
         names = conditions or [c.name for c in self.ds.conditions]
         self.condition_indices = [self.ds.condition_index(name) for name in names]
-        self.w_new, self.w_dist = w_new, w_dist
+        self.reward = make_reward(reward, w_new, w_dist)
         rules = self.ds.rules
         if max_cycles is not None and (isinstance(max_cycles, bool) or max_cycles < 1):
             raise ValueError(f"max_cycles must be a positive number of steps, got {max_cycles!r}")
@@ -210,10 +213,10 @@ class ExplorationEnv(ParallelEnv):
         if world is None or not self.agents:
             raise RuntimeError("call reset() before step()")
         chosen = self._actions(actions, world.step + 1)
-        known_before = self._known
+        before = (self._known, self._own_explorable, world.coverage)
         world.play(chosen, [None] * len(chosen))
         self._observe()
-        rewards = self._rewards(known_before, self.last_distance.tolist())
+        rewards = self._rewards(before, self.last_distance.tolist())
         complete = world.coverage >= 1.0
         # t_max bounds an episode whatever max_cycles is set to (PettingZoo's tests set it).
         out_of_time = not complete and (world.done or world.step >= self.max_cycles)
@@ -294,13 +297,19 @@ class ExplorationEnv(ParallelEnv):
             for robot, agent in enumerate(self.possible_agents)
         ]
 
-    def _rewards(self, known_before: list[int], moved: list[float]) -> dict[str, float]:
-        """The thesis' reward of each robot: newly known cells of its own map, less distance."""
-        w_new, w_dist, known = self.w_new, self.w_dist, self._known
-        return {
-            agent: float(w_new * (known[i] - known_before[i]) - w_dist * moved[i])
-            for i, agent in enumerate(self.possible_agents)
-        }
+    def _rewards(
+        self, before: tuple[list[int], list[int], float], moved: list[float]
+    ) -> dict[str, float]:
+        """Each robot's reward for the step, from what its map and the team's knew ``before``
+        (cells, explorable cells, team coverage) and now."""
+        known_before, explorable_before, coverage_before = before
+        world = self._require_world()
+        cells = world.n_explorable
+        change = StepChange(
+            known_before, self._known, explorable_before, self._own_explorable,
+            round(coverage_before * cells), round(world.coverage * cells), moved,
+        )  # fmt: skip
+        return dict(zip(self.possible_agents, self.reward(change), strict=True))
 
     def _observations(self) -> dict[str, dict[str, Any]]:
         return dict(zip(self.possible_agents, dict_observations(self._require_team()), strict=True))
