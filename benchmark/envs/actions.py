@@ -26,15 +26,16 @@ class ActionError(PolicyError, ValueError):
         self.args = (f"{agent}: {reason}",)
 
 
-def move_index(agent: str, value: object) -> int:
-    """The move index ``value`` stands for, or a ``ValueError`` naming ``agent`` and ``value``."""
-    if type(value) is int and 0 <= value < len(MOVES):  # the common case, checked first
+def move_index(agent: str, value: object, n: int = len(MOVES), what: str = "move") -> int:
+    """The index in ``0 .. n - 1`` that ``value`` stands for (a ``what``: a move, or a direction
+    for ``directions`` actions), or a ``ValueError`` naming ``agent`` and ``value``."""
+    if type(value) is int and 0 <= value < n:  # the common case, checked first
         return value
     if isinstance(value, np.ndarray):
         if value.shape not in ((), (1,)):
             raise ValueError(
                 f"{agent}: action {describe(value, 200)} has shape {value.shape}, "
-                "not () or (1,) (one move index)"
+                f"not () or (1,) (one {what} index)"
             )
         if value.dtype.kind not in "iu":
             raise ValueError(
@@ -43,11 +44,11 @@ def move_index(agent: str, value: object) -> int:
         value = value.reshape(()).item()
     if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
         raise ValueError(
-            f"{agent}: action {describe(value, 200)} ({type(value).__name__}) is not a move "
-            f"index (an integer in 0..{len(MOVES) - 1}) or an Action"
+            f"{agent}: action {describe(value, 200)} ({type(value).__name__}) is not a {what} "
+            f"index (an integer in 0..{n - 1}) or an Action"
         )
-    if not 0 <= value < len(MOVES):
-        raise ValueError(f"{agent}: action {int(value)} is not a move in 0..{len(MOVES) - 1}")
+    if not 0 <= value < n:
+        raise ValueError(f"{agent}: action {int(value)} is not a {what} in 0..{n - 1}")
     return int(value)
 
 

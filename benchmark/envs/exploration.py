@@ -23,11 +23,13 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from benchmark.api.policy import Action, Observation
+from benchmark.api.policy import Action, Cell, Observation
 from benchmark.api.protocol import MOVES
+from benchmark.api.sectors import N_DIRECTIONS
 from benchmark.dataset import Dataset, DatasetError, load_dataset
 from benchmark.envs.actions import to_action
-from benchmark.envs.observations import dict_observations, dict_space, state_array, state_space
+from benchmark.envs.arrays import FORMATS
+from benchmark.envs.directions import add_masks, team_targets, to_direction_action, with_mask
 from benchmark.envs.rewards import Reward, StepChange, make_reward
 from benchmark.envs.tally import DISTANCES, tally
 from benchmark.sim.episode import EpisodeSpec
@@ -39,6 +41,7 @@ FRESH_REPLICATES = 1 << 30
 """Training schedules use replicate numbers from here on, apart from the frozen ones."""
 
 OPTION_KEYS = ("map", "condition", "start", "replicate")
+ACTION_FORMATS = ("moves", "directions")
 _STAY = Action(0)
 
 
@@ -50,7 +53,9 @@ class ExplorationEnv(ParallelEnv):
     """Protocol v1 on a dataset split, with a named reward (:mod:`benchmark.envs.rewards`).
 
     Actions are move indices (``Discrete(9)``: 0 stay, then N, NE, ..., NW), checked by
-    :mod:`benchmark.envs.actions`. A method that decides goals (like DME-DRL) may pass a
+    :mod:`benchmark.envs.actions`, or with ``action_format="directions"`` DME-DRL's sectors
+    (:mod:`benchmark.envs.directions`); observations are in ``observation_format``
+    (:mod:`benchmark.envs.arrays`). A method that decides goals (like DME-DRL) may pass a
     protocol :class:`~benchmark.api.policy.Action` instead, checked like a policy's: the
     simulator then routes it exactly as in the benchmark. An agent left out of ``actions`` stays.
     """
@@ -73,12 +78,17 @@ class ExplorationEnv(ParallelEnv):
         reward: str | Reward | None = None,
         max_cycles: int | None = None,
         render_mode: str | None = None,
+        observation_format: str = "dict",
+        action_format: str = "moves",
     ) -> None:
         """``conditions`` (default: all of the dataset's) are drawn uniformly at each reset;
         ``reward`` is a name in :data:`~benchmark.envs.rewards.REWARDS` or a reward object;
         ``w_new``, ``w_dist`` weigh the thesis reward (0.02, 1), chosen if ``reward`` is not;
         ``max_cycles`` cuts an episode (truncation) after that many steps (default and at most
-        the rules' ``t_max``); ``render_mode`` is None or ``"rgb_array"``."""
+        the rules' ``t_max``); ``render_mode`` is None or ``"rgb_array"``; the formats are
+        :meth:`_set_formats`'."""
+        # Why this is long: it declares every attribute of the env, each with its docstring.
+        self._set_formats(observation_format, action_format)
         self.ds = dataset if isinstance(dataset, Dataset) else load_dataset(dataset)
         self.split = split
         names = conditions or [c.name for c in self.ds.conditions]
@@ -123,6 +133,21 @@ class ExplorationEnv(ParallelEnv):
         self.last_distance = np.zeros(rules.n_robots)
         """Distance each robot moved in the last step."""
 
+    def _set_formats(self, observation_format: str, action_format: str) -> None:
+        """``observation_format`` is ``"dict"``, ``"image"`` or ``"flat"``, ``action_format``
+        ``"moves"`` or ``"directions"`` (``docs/env.md``, "Formats")."""
+        if observation_format not in FORMATS:
+            raise ValueError(
+                f"observation_format {observation_format!r} is not one of {list(FORMATS)}"
+            )
+        if action_format not in ACTION_FORMATS:
+            raise ValueError(f"action_format {action_format!r} is not one of {ACTION_FORMATS}")
+        self.observation_format, self.action_format = observation_format, action_format
+        self._format = FORMATS[observation_format]
+        self._targets: list[list[Cell | None]] = []
+        self._masks = np.zeros((0, N_DIRECTIONS), dtype=np.int8)
+        """Each robot's target and mask per direction this step (``directions`` only)."""
+
     @property
     def shape(self) -> tuple[int, int]:
         """The maps' height and width."""
@@ -133,12 +158,15 @@ class ExplorationEnv(ParallelEnv):
     def _make_spaces(self) -> None:
         """One space object per agent, built once: PettingZoo asks for the same object on
         every call (and a library may seed it)."""
-        n, t_max = len(self.possible_agents), self.ds.rules.t_max
-        self.observation_spaces = {
-            a: dict_space(self._shape, n, t_max) for a in self.possible_agents
-        }
-        self.action_spaces = {a: spaces.Discrete(len(MOVES)) for a in self.possible_agents}
-        self._state_space = state_space(self._shape, n)
+        n, t_max, fmt = len(self.possible_agents), self.ds.rules.t_max, self._format
+        directions = self.action_format == "directions"
+        self.observation_spaces = {}
+        for a in self.possible_agents:
+            space = fmt.space(self._shape, n, t_max)
+            self.observation_spaces[a] = with_mask(space) if directions else space
+        n_actions = N_DIRECTIONS if directions else len(MOVES)
+        self.action_spaces = {a: spaces.Discrete(n_actions) for a in self.possible_agents}
+        self._state_space = fmt.state_space(self._shape, n, t_max)
 
     def observation_space(self, agent: str) -> spaces.Space:
         return self.observation_spaces[agent]
@@ -228,9 +256,12 @@ class ExplorationEnv(ParallelEnv):
         return observations, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
-        """Every robot's own map, then a mask of each robot's cell: int8[2N, H, W]."""
-        self._require_team()
-        return state_array(self._maps, self._positions)
+        """What the team knows in the observation format's terms: ``dict``, every robot's own
+        map, then a mask of each robot's cell, int8[2N, H, W]; ``image`` and ``flat``, every
+        robot's observation stacked (``docs/env.md``, "Formats")."""
+        team = self._require_team()
+        # The env's own copies: a dict observation hands out views of the team's maps.
+        return self._format.state(team._replace(local_maps=self._maps, positions=self._positions))
 
     def observe_robot(self, robot: int) -> Observation:
         """The full protocol observation of one robot (messages included), for wrappers; built
@@ -282,6 +313,8 @@ class ExplorationEnv(ParallelEnv):
             self._maps, self._explorable, before, self._positions, DISTANCES
         )
         self._known, self._own_explorable = known.tolist(), own.tolist()
+        if self.action_format == "directions":
+            self._targets, self._masks = team_targets(self._maps, self._positions)
 
     def _actions(self, actions: dict[str, Any], step: int) -> list[Action]:
         """Every robot's checked action (a stay if its agent is left out)."""
@@ -290,6 +323,15 @@ class ExplorationEnv(ParallelEnv):
         stray = [a for a in actions if a not in self.action_spaces]
         if stray:
             raise ValueError(f"actions for unknown agents {stray} (agents: {self.possible_agents})")
+        if self.action_format == "directions":
+            return [
+                to_direction_action(
+                    agent, actions[agent], robot, self._shape, step, self._targets[robot]
+                )
+                if agent in actions
+                else _STAY
+                for robot, agent in enumerate(self.possible_agents)
+            ]
         return [
             to_action(agent, actions[agent], robot, self._shape, step)
             if agent in actions
@@ -311,8 +353,11 @@ class ExplorationEnv(ParallelEnv):
         )  # fmt: skip
         return dict(zip(self.possible_agents, self.reward(change), strict=True))
 
-    def _observations(self) -> dict[str, dict[str, Any]]:
-        return dict(zip(self.possible_agents, dict_observations(self._require_team()), strict=True))
+    def _observations(self) -> dict[str, Any]:
+        observations = self._format.encode(self._require_team())
+        if self.action_format == "directions":
+            observations = add_masks(observations, self._masks)
+        return dict(zip(self.possible_agents, observations, strict=True))
 
     def _infos(self) -> dict[str, dict[str, Any]]:
         """Per agent: its own and the team's coverage, whom it exchanged maps with in the step

@@ -1,9 +1,10 @@
 """How the environment hands the robots' protocol observations to a learner, and the matching
-spaces: today one format, a ``Dict`` of the observation's parts, and the centralised state.
+spaces: the ``dict`` format (a ``Dict`` of the observation's parts) and its centralised state.
+The ``image`` and ``flat`` formats are in :mod:`benchmark.envs.arrays`.
 
 Each format is a space builder and an encoder of the team's observation of one step
 (:class:`~benchmark.sim.world.TeamObservation`, read once per step), so another format is
-another pair chosen by the environment's constructor.
+another pair chosen by the environment's constructor (:data:`benchmark.envs.arrays.FORMATS`).
 """
 
 from __future__ import annotations
