@@ -79,12 +79,8 @@ def information_gain(local_map: np.ndarray, cells: list[Cell], sensor_range: int
     robot's own map, with unknown cells assumed transparent and known obstacles blocking.
     """
     h, w = local_map.shape
-    offs = offsets(sensor_range)
-    start, in_r, in_c = interior_table(sensor_range)
     flat_cells = np.array([r * w + c for r, c in cells], dtype=np.int64)
-    return search.information_gain(
-        _flat(local_map), h, w, flat_cells, offs[:, 0].copy(), offs[:, 1].copy(), start, in_r, in_c
-    )
+    return search.information_gain(_flat(local_map), h, w, flat_cells, *_gain_tables(sensor_range))
 
 
 def frontier_cells(local_map: np.ndarray) -> list[Cell]:

@@ -1,10 +1,10 @@
-"""The return per robot of three fixed policies under every named reward (``mre-bench perf
---rewards``; the table in ``docs/env.md``), to show which rewards make exploring pay.
+"""The return per robot of three fixed policies under every named reward (``mre-bench env
+rewards``; the table in ``docs/env.md``), to show which rewards make exploring pay.
 
 The policies play through :class:`~benchmark.envs.exploration.ExplorationEnv`: ``stay``
 (action 0 for everyone), ``random`` (uniform moves from the generator passed in) and
-``nearest-frontier`` (the rule of ``baselines/nearest_frontier``, built from the same
-``benchmark.api.planning`` functions, handed to the env as protocol ``Action`` goals). Each
+``nearest-frontier`` (the bundled ``baselines/nearest_frontier`` itself, one policy per robot,
+its protocol ``Action`` goals handed to the env). Each
 (policy, episode) is played once and every reward is counted on the same steps, so the rewards
 are compared on identical trajectories.
 """
@@ -16,12 +16,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from benchmark.api.planning import nearest_frontier, target_spent
-from benchmark.api.policy import Action, Cell
+from benchmark import PACKAGE_ROOT
+from benchmark.api.policy import Action, Policy, PolicyFactory
 from benchmark.api.protocol import MOVES
 from benchmark.envs.exploration import ExplorationEnv
 from benchmark.envs.rewards import REWARDS, StepChange
+from benchmark.harness.submission import load_submission
 from benchmark.scoring.stats import Estimate, mean_ci
+from benchmark.sim.episode import robot_contexts
 
 DATASET = "usar-v1"
 SEEDS = tuple(range(12))
@@ -72,18 +74,18 @@ def _random(rng: np.random.Generator) -> Chooser:
     return choose
 
 
-def _nearest_frontier(targets: list[Cell | None]) -> Chooser:
-    """Each robot heads for the nearest frontier of its own map, kept until spent."""
+def _submission(factory: PolicyFactory) -> Chooser:
+    """A submission's own policies, one per robot, built for the episode at its first step."""
+    policies: list[Policy] = []
 
     def choose(env: ExplorationEnv) -> dict[str, int | Action]:
-        actions: dict[str, int | Action] = {}
-        for robot, agent in enumerate(env.possible_agents):
-            obs = env.observe_robot(robot)
-            if target_spent(targets[robot], obs):
-                targets[robot] = nearest_frontier(obs.local_map, obs.position)
-            target = targets[robot]
-            actions[agent] = Action.stay() if target is None else Action.to(target)
-        return actions
+        if not policies:
+            assert env.spec is not None, "reset() first"
+            policies.extend(factory(ctx) for ctx in robot_contexts(env.spec))
+        return {
+            agent: policies[robot].act(env.observe_robot(robot))
+            for robot, agent in enumerate(env.possible_agents)
+        }
 
     return choose
 
@@ -102,6 +104,7 @@ def reward_table(rng: np.random.Generator, seeds: tuple[int, ...] = SEEDS) -> li
     ``rng`` draws the random policy's moves and the intervals' resamples."""
     counter = _AllRewards()
     env = ExplorationEnv(DATASET, reward=counter)
+    nearest = load_submission(PACKAGE_ROOT / "baselines" / "nearest_frontier").factory
     per_episode: dict[tuple[str, str], list[float]] = {}
     for policy in POLICIES:
         for seed in seeds:
@@ -111,7 +114,7 @@ def reward_table(rng: np.random.Generator, seeds: tuple[int, ...] = SEEDS) -> li
             elif policy == "random":
                 choose = _random(rng)
             else:
-                choose = _nearest_frontier([None] * len(env.possible_agents))
+                choose = _submission(nearest)
             for name, value in _returns(env, counter, seed, choose).items():
                 per_episode.setdefault((policy, name), []).append(value)
     return [
