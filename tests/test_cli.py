@@ -44,7 +44,7 @@ def test_episode_json_is_reproducible_and_depends_on_the_episode() -> None:
         (["--condition", "comm-90"], "unknown condition 'comm-90'"),
         (["--start", "middle"], "--start 'middle'"),
         (["--replicate", "3"], "--replicate must be in 0..2"),
-        (["--split", "val"], "--split must be train or test"),
+        (["--split", "val"], "--split must be one of train, validation, test"),
         (["--dataset", "usar-v9"], "usar-v9"),
     ],
 )

@@ -64,8 +64,8 @@ def test_show_writes_a_png(tmp_path: Path) -> None:
 
 def test_show_rejects_mistakes_without_a_traceback() -> None:
     for args, message in [
-        (("show", "usar-v9"), "available: floorplan-v1, large-v1, usar-v1"),
-        (("show", "usar-v1", "--split", "val"), "--split must be one of train, test"),
+        (("show", "usar-v9"), "available: floorplan-v1, floorplan-v2, large-v1, usar-v1, usar-v2"),
+        (("show", "usar-v1", "--split", "val"), "--split must be one of train, validation, test"),
         (("show", "usar-v1", "--map", "10"), "test has maps 0..9"),
         (("show", "usar-v1", "--png", "x.png"), "--png needs --map"),
     ]:

@@ -203,8 +203,9 @@ def test_the_new_tracks_are_defined_as_frozen() -> None:
 # --------------------------------------------------------------- every baseline, every track
 
 BASELINES = sorted(p.parent for p in (PACKAGE_ROOT / "baselines").glob(f"*/{SUBMISSION_MANIFEST}"))
-DATASETS = [d for d in list_datasets() if d != "usar-v1"]
-"""Every track but usar-v1, whose short episodes of every baseline are in test_baselines.py."""
+DATASETS = [d for d in list_datasets() if d not in ("usar-v1", "usar-v2", "floorplan-v2")]
+"""Every track but usar-v1, whose short episodes of every baseline are in test_baselines.py, and
+the v2 versions, whose maps are v1's (tests/test_validation_split.py)."""
 
 
 @pytest.mark.parametrize("dataset", DATASETS)

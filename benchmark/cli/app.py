@@ -10,6 +10,7 @@ import sys
 import typer
 
 from benchmark.cli.check import check_command
+from benchmark.cli.compare import compare_runs
 from benchmark.cli.console import err, styled
 from benchmark.cli.dataset import app as dataset_app
 from benchmark.cli.env import app as env_app
@@ -43,6 +44,7 @@ app.command(name="perf")(perf_command)
 app.command(name="run")(run)
 app.command(name="verify")(verify)
 app.command(name="score")(score)
+app.command(name="compare")(compare_runs)
 
 
 def main() -> None:

@@ -15,7 +15,16 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from benchmark.cli.dataset_common import NameArg, err, fail, load, out, print_lines, show_progress
+from benchmark.cli.dataset_common import (
+    NameArg,
+    err,
+    fail,
+    load,
+    out,
+    print_lines,
+    show_progress,
+    split_sizes,
+)
 from benchmark.cli.dataset_import import import_
 from benchmark.cli.options import SplitOption
 
@@ -35,7 +44,7 @@ def list_() -> None:
 
     root = datasets_root()
     table = Table(title=f"datasets in {root}")
-    for column in ("id", "version", "protocol", "train", "test", "test episodes"):
+    for column in ("id", "version", "protocol", "train", "validation", "test", "test episodes"):
         table.add_column(column, justify="left" if column == "id" else "right")
     broken = []
     for name in list_datasets(root):
@@ -43,7 +52,7 @@ def list_() -> None:
             ds = load_dataset(name, root)
         except DatasetError as exc:
             broken.append(str(exc))
-            table.add_row(name, "?", "?", "?", "?", "invalid manifest")
+            table.add_row(name, "?", "?", "?", "?", "?", "invalid manifest")
             continue
         m = ds.manifest
         table.add_row(
@@ -51,6 +60,7 @@ def list_() -> None:
             str(m.version),
             m.protocol,
             str(ds.split_size("train")),
+            str(ds.split_size("validation")),
             str(ds.split_size("test")),
             str(ds.n_episodes("test")),
         )
@@ -167,7 +177,7 @@ def verify(name: NameArg) -> None:
     m = ds.manifest
     out.print(
         f"[bold green]OK[/] {escape(m.id)}: {len(m.files)} files, "
-        f"{ds.split_size('train')} train + {ds.split_size('test')} test maps, "
+        f"{split_sizes(ds)}, "
         f"{len(m.schedules)} failure schedules ({ds.n_episodes('test')} test episodes) "
         f"match {MANIFEST_NAME}"
     )

@@ -35,6 +35,18 @@ def print_lines(label: str, message: str) -> None:
         err.print(f"  {escape(line)}")
 
 
+def split_sizes(ds: Dataset) -> str:
+    """``90 train + 10 validation + 10 test maps`` (no validation part where it has none)."""
+    from benchmark.dataset import SPLITS
+
+    return (
+        " + ".join(
+            f"{ds.split_size(s)} {s}" for s in SPLITS if s != "validation" or ds.split_size(s)
+        )
+        + " maps"
+    )
+
+
 def load(name: str) -> Dataset:
     """Load by id or folder: an unknown id is a usage mistake (2), a broken dataset an error (1)."""
     from benchmark.dataset import DatasetError, UnknownDatasetError, load_dataset

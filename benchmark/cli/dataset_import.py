@@ -9,7 +9,7 @@ import typer
 from rich.markup import escape
 
 from benchmark.api.protocol import START_CORNERS
-from benchmark.cli.dataset_common import out, print_lines, show_progress
+from benchmark.cli.dataset_common import out, print_lines, show_progress, split_sizes
 
 if TYPE_CHECKING:
     from benchmark.dataset import Dataset
@@ -83,7 +83,7 @@ def _print_imported(ds: Dataset, target: Path) -> None:
     repaired = [e.source for e in (*g.train, *g.test) if e.repaired]
     out.print(
         f"[bold green]IMPORTED[/] {escape(m.id)} in {escape(str(target))}: "
-        f"{ds.split_size('train')} train + {ds.split_size('test')} test maps, "
+        f"{split_sizes(ds)}, "
         f"{ds.n_episodes('test')} test episodes"
         + (f"; repaired: {escape(', '.join(repaired))}" if repaired else "")
     )

@@ -82,7 +82,7 @@ def _episode_key(
     isolated: bool,
 ) -> tuple[Submission, Dataset, EpisodeKey]:
     """The submission, the dataset and the episode the options name; a bad option exits 2."""
-    from benchmark.dataset import DatasetError, load_dataset
+    from benchmark.dataset import SPLITS, DatasetError, load_dataset
     from benchmark.harness.submission import (
         SubmissionError,
         inspect_submission,
@@ -93,8 +93,8 @@ def _episode_key(
     try:
         sub = (inspect_submission if isolated else load_submission)(submission)
         ds = load_dataset(dataset)
-        if split not in ("train", "test"):
-            raise DatasetError(f"--split must be train or test, not {split!r}")
+        if split not in SPLITS:
+            raise DatasetError(f"--split must be one of {', '.join(SPLITS)}, not {split!r}")
         if not 0 <= map_index < ds.split_size(split):
             raise DatasetError(
                 f"--map {map_index} is out of range: {ds.manifest.id} {split} has maps "

@@ -11,7 +11,9 @@ import typer
 SubmissionArg = Annotated[
     Path, typer.Argument(help="Submission folder, e.g. baselines/nearest_frontier.")
 ]
-SplitOption = Annotated[str, typer.Option(help="train or test.")]
+SplitOption = Annotated[
+    str, typer.Option(help="train, validation (usar-v2, floorplan-v2) or test.")
+]
 
 
 def positive_seconds(value: float | None) -> float | None:

@@ -119,5 +119,39 @@ LARGE_V1 = DatasetSpec(
 )
 """The definition ``datasets/large-v1`` was frozen from."""
 
-SPECS: dict[str, DatasetSpec] = {s.id: s for s in (USAR_V1, FLOORPLAN_V1, LARGE_V1)}
+
+def with_validation(spec: DatasetSpec, maps: int, description: str) -> DatasetSpec:
+    """The next version of ``spec`` with its last ``maps`` training maps carved off as a
+    validation split: the same maps, the same test split and its schedules, byte for byte."""
+    version = spec.version + 1
+    name = spec.id.rsplit("-v", 1)[0]
+    return spec.model_copy(
+        update={
+            "id": f"{name}-v{version}",
+            "version": version,
+            "description": description,
+            "validation": maps,
+        }
+    )
+
+
+USAR_V2 = with_validation(
+    USAR_V1,
+    10,
+    "usar-v1 with a validation split: its last 10 training maps, for checkpoint and "
+    "hyperparameter selection; the test split is usar-v1's, byte for byte",
+)
+"""The definition ``datasets/usar-v2`` was frozen from."""
+
+FLOORPLAN_V2 = with_validation(
+    FLOORPLAN_V1,
+    10,
+    "floorplan-v1 with a validation split: its last 10 training maps, for checkpoint and "
+    "hyperparameter selection; the test split is floorplan-v1's, byte for byte",
+)
+"""The definition ``datasets/floorplan-v2`` was frozen from."""
+
+SPECS: dict[str, DatasetSpec] = {
+    s.id: s for s in (USAR_V1, FLOORPLAN_V1, LARGE_V1, USAR_V2, FLOORPLAN_V2)
+}
 """Dataset definitions that ``build --freeze`` can create; add the next version here."""

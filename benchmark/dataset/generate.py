@@ -151,7 +151,8 @@ def record_problems(spec: DatasetSpec, record: MapRecord, grid: np.ndarray) -> l
     g = spec.generator
     cells = grid.size
     problems = []
-    part = None if isinstance(g, ImportedGenerator) else part_of(g, record.split, record.index)[0]
+    source = spec.drawn_as(record.split, record.index)
+    part = None if isinstance(g, ImportedGenerator) else part_of(g, *source)[0]
     if isinstance(part, GeneratorSpec | ClutteredPart):
         low, high = part.density_range
         if not low <= record.density < high:
@@ -194,12 +195,13 @@ def generate_maps(
         yield from _imported_maps(spec, g, maps_from)
         return
     seen: set[bytes] = set()
-    for split in SPLITS:
+    for split in SPLITS:  # validation's maps are the training maps drawn last: the same order
         for index in range(spec.split_size(split)):
-            part, _ = part_of(g, split, index)
+            drawn = spec.drawn_as(split, index)
+            part, _ = part_of(g, *drawn)
             cells = keep_free(spec, part.shape)
             for attempt in range(MAX_ATTEMPTS):
-                rng = map_stream(g.seed, split, index, attempt)
+                rng = map_stream(g.seed, *drawn, attempt)
                 grid, density, rejected = draw_map(part, rng, cells)
                 if grid.tobytes() not in seen:
                     break
@@ -221,7 +223,7 @@ def _imported_maps(
             path = root / map_path(split, index)
             try:
                 grid = from_text(path.read_text(encoding="ascii"))
-                expected = map_shape(g, split, index)
+                expected = map_shape(g, *spec.drawn_as(split, index))
                 if grid.shape != expected:
                     raise MapError(f"shape {grid.shape}, the generator says {expected}")
                 check_map(grid, keep_free(spec, grid.shape))

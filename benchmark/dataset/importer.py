@@ -34,7 +34,6 @@ from benchmark.dataset.generate import Progress, map_record, write_dataset
 from benchmark.dataset.generators import ImportedGenerator, ImportedMap
 from benchmark.dataset.manifest import (
     DATASET_ID,
-    SPLITS,
     ConditionSpec,
     DatasetSpec,
     RulesSpec,
@@ -146,11 +145,16 @@ def _checked(
     return fixed, True
 
 
+IMPORTED_SPLITS: tuple[Split, ...] = ("train", "test")
+"""The splits a folder of maps can give (a validation split is carved by a dataset version's
+spec, not imported)."""
+
+
 def find_map_files(src: Path) -> dict[Split, list[Path]]:
     """The map files of each split (see the module docstring), in name order."""
     if not src.is_dir():
         raise DatasetError(f"{src}: not a folder of maps")
-    by_split = {split: src / split for split in SPLITS}
+    by_split = {split: src / split for split in IMPORTED_SPLITS}
     if not any(folder.is_dir() for folder in by_split.values()):
         by_split = {"train": src / "train", "test": src}
 
@@ -196,7 +200,7 @@ def import_dataset(
     spec = _imported_spec(src, id_, options, grids, entries)
     maps = (
         (map_record(split, i, grid, int(grid.sum()) / grid.size, 0, 0), grid)
-        for split in SPLITS
+        for split in IMPORTED_SPLITS
         for i, grid in enumerate(grids[split])
     )
     return write_dataset(spec, out_dir, maps, progress)
@@ -211,7 +215,7 @@ def _read_maps(
     grids: Grids = {"train": [], "test": []}
     entries: Entries = {"train": [], "test": []}
     seen: dict[bytes, Path] = {}
-    for split in SPLITS:
+    for split in IMPORTED_SPLITS:
         for path in files[split]:
             rel = path.relative_to(src).as_posix()
             try:
@@ -250,7 +254,7 @@ def _imported_spec(
     src: Path, id_: str, options: ImportOptions, grids: Grids, entries: Entries
 ) -> DatasetSpec:
     """The dataset's definition; ``t_max`` and the seed default as :class:`ImportOptions` says."""
-    largest = max(g.size for split in SPLITS for g in grids[split])
+    largest = max(g.size for split in IMPORTED_SPLITS for g in grids[split])
     t_max = options.t_max if options.t_max is not None else max(300, round(0.75 * largest))
     seed = options.seed if options.seed is not None else zlib.crc32(id_.encode())
     return DatasetSpec(

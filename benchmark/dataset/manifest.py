@@ -70,9 +70,10 @@ __all__ = [
 ]
 
 MANIFEST_NAME = "manifest.json"
-Split = Literal["train", "test"]
-SPLITS: tuple[Split, ...] = ("train", "test")
-"""Splits in build order: every split's maps are drawn after the maps of the splits before it."""
+Split = Literal["train", "validation", "test"]
+SPLITS: tuple[Split, ...] = ("train", "validation", "test")
+"""Splits in build order: every split's maps are drawn after the maps of the splits before it
+(validation's are the last maps drawn for training: see :attr:`DatasetSpec.validation`)."""
 
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
 DATASET_ID = re.compile(r"^[a-z0-9][a-z0-9-]*-v([0-9]+)$")
@@ -150,6 +151,12 @@ class DatasetSpec(StrictModel):
     """Start corners, in index order (``EpisodeKey.start`` indexes this)."""
     replicates: int = Field(ge=1)
     """Failure schedules per (map, condition, start)."""
+    validation: int = Field(default=0, ge=0, exclude_if=lambda v: v == 0)
+    """Maps carved from the training maps for validation: the last ``validation`` maps drawn for
+    training (the same grids as map ``n_train - validation + j`` of a dataset without a
+    validation split) are validation maps ``0 ..``, with schedules of their own; the training
+    split keeps the rest. Left out of the manifest when 0, so the manifests frozen before the
+    field existed keep their bytes."""
 
     @field_validator("start_corners")
     @classmethod
@@ -178,13 +185,31 @@ class DatasetSpec(StrictModel):
             raise ValueError(f"id {self.id!r} does not end in -v{self.version}")
         return self
 
+    @model_validator(mode="after")
+    def _validation_from_training(self) -> DatasetSpec:
+        if self.validation and self.validation >= self.generator.n_train:
+            raise ValueError(
+                f"field 'validation' ({self.validation}) must leave training maps: the "
+                f"generator draws {self.generator.n_train}"
+            )
+        return self
+
     def split_size(self, split: str) -> int:
         """Number of maps in ``split``; raises :class:`DatasetError` for an unknown split."""
         if split == "train":
-            return self.generator.n_train
+            return self.generator.n_train - self.validation
+        if split == "validation":
+            return self.validation
         if split == "test":
             return self.generator.n_test
         raise DatasetError(f"unknown split {split!r}; expected one of {list(SPLITS)}")
+
+    def drawn_as(self, split: str, index: int) -> tuple[str, int]:
+        """Which map the generator draws for map ``index`` of ``split``: a validation map is
+        one of the training maps, the last ones."""
+        if split == "validation":
+            return "train", self.generator.n_train - self.validation + index
+        return split, index
 
     def spec(self) -> DatasetSpec:
         """The defining part alone (a manifest without what building produced)."""
@@ -252,10 +277,10 @@ class DatasetManifest(DatasetSpec):
         expected = [(s, i) for s in SPLITS for i in range(self.split_size(s))]
         got = [(m.split, m.index) for m in self.maps]
         if got != expected:
-            raise ValueError(
-                "maps must list every map of every split in order "
-                f"(train 0..{self.generator.n_train - 1}, then test 0..{self.generator.n_test - 1})"
+            order = ", then ".join(
+                f"{s} 0..{self.split_size(s) - 1}" for s in SPLITS if self.split_size(s)
             )
+            raise ValueError(f"maps must list every map of every split in order ({order})")
         for m in self.maps:
             if m.path not in self.files:
                 raise ValueError(f"map file {m.path!r} has no sha256 in files")

@@ -172,7 +172,7 @@ class Dataset:
     def map_shape(self, split: str, index: int) -> tuple[int, int]:
         """Shape of one map, as the manifest's generator defines it (maps may differ in size)."""
         self.record(split, index)
-        return map_shape(self.manifest.generator, split, index)
+        return map_shape(self.manifest.generator, *self.manifest.drawn_as(split, index))
 
     def map(self, split: str, index: int) -> np.ndarray:
         """The int8 grid of one map (read-only, cached); its file's sha256 is checked on load."""

@@ -53,7 +53,7 @@ _EMPTY_CHECKSUM = '"checksum":""}'
 class EpisodeLine(_Strict):
     """One episode of a run."""
 
-    split: Literal["train", "test"]
+    split: Literal["train", "validation", "test"]
     map: int
     condition: str
     start: str
@@ -89,7 +89,7 @@ class RunOptions(_Strict):
     """What was asked of a run; a resume must ask exactly the same."""
 
     dataset: str
-    split: Literal["train", "test"]
+    split: Literal["train", "validation", "test"]
     conditions: list[str]
     starts: list[str]
     replicates: list[int]

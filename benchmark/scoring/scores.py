@@ -46,7 +46,7 @@ def _time_to(level: float) -> Callable[[EpisodeMetrics, int], float]:
     return read
 
 
-def _as_scored(line: EpisodeLine, t_max: int) -> EpisodeMetrics:
+def as_scored(line: EpisodeLine, t_max: int) -> EpisodeMetrics:
     """A failed episode scores as one that never finished: steps and every time-to at T_max,
     not completed (its truncated steps would otherwise reward a method for crashing early)."""
     m = line.metrics
@@ -204,7 +204,7 @@ def _arrays(check: RecordCheck) -> dict[str, dict[str, np.ndarray]]:
         by_condition.setdefault(line.condition, []).append(line)
     for condition, lines in by_condition.items():
         out[condition] = {
-            name: np.array([read(_as_scored(line, t_max), t_max) for line in lines]).reshape(
+            name: np.array([read(as_scored(line, t_max), t_max) for line in lines]).reshape(
                 n_maps, -1
             )
             for name, (read, _, _) in METRICS.items()

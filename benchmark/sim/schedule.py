@@ -15,7 +15,9 @@ import numpy as np
 from benchmark.api.geometry import offsets
 from benchmark.api.protocol import Condition, Rules
 
-SPLIT_CODES = {"train": 0, "test": 1}
+SPLIT_CODES = {"train": 0, "test": 1, "validation": 2}
+"""A split's code in every seed derived from an episode key; validation (carved from the
+training maps since usar-v2 and floorplan-v2) draws schedules of its own."""
 
 
 @dataclass(frozen=True, slots=True)
