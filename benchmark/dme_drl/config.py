@@ -54,6 +54,10 @@ class TrainingConfig(BaseModel):
     """PyTorch CPU threads; results are reproducible for a fixed number."""
     checkpoint_every: int = Field(50, gt=0)
     """Episodes between checkpoints (and at the end)."""
+    select: bool = False
+    """Keep every checkpoint's actors, play each on the dataset's validation episodes and make
+    the best ``weights.pt`` (``benchmark.dme_drl.selection.RULE``); the last actors are
+    ``weights-last.pt``. Needs a dataset with a validation split (usar-v2, floorplan-v2)."""
 
 
 def load_config(folder: Path) -> TrainingConfig:

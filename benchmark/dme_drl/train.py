@@ -7,7 +7,10 @@ and thread count, a CPU run gives the same weights byte for byte, resumed or not
 
 The output folder holds ``log.csv`` (one row per episode), ``checkpoint/`` (the latest state:
 networks, optimisers, replay buffer, generators, written atomically), ``weights.pt`` (the
-actors, what a submission ships) and, if asked, a TensorBoard log.
+actors, what a submission ships) and, if asked, a TensorBoard log. With ``select`` in the
+configuration, also ``snapshots/`` (every checkpoint's actors), ``selection.csv`` (each played
+on the validation episodes) and ``weights-last.pt``; ``weights.pt`` is then the best snapshot
+(``benchmark.dme_drl.selection``).
 """
 
 from __future__ import annotations
@@ -25,17 +28,20 @@ import numpy as np
 import torch
 
 from benchmark.api.policy import Action
+from benchmark.dme_drl import selection
 from benchmark.dme_drl.config import TrainingConfig
 from benchmark.dme_drl.controller import Chooser, DMEController, n_extras
 from benchmark.dme_drl.features import HISTORY, DecisionInputs
 from benchmark.dme_drl.maddpg import MADDPG
 from benchmark.dme_drl.replay import ReplayBuffer
 from benchmark.dme_drl.sectors import N_DIRECTIONS
-from benchmark.dme_drl.weights import WEIGHTS_NAME, save_weights
+from benchmark.dme_drl.weights import WEIGHTS_NAME, load_weights, save_weights
 from benchmark.envs.exploration import ExplorationEnv
 
 LOG_NAME = "log.csv"
 CHECKPOINT = "checkpoint"
+LAST_WEIGHTS = "weights-last.pt"
+"""With selection, the actors at the end of the run (``weights.pt`` is the chosen snapshot)."""
 LOG_FIELDS = ("episode", "map", "condition", "start", "steps", "completed", "coverage",
               "team_reward", "distance", "decisions", "transitions", "updates",
               "actor_loss", "critic_loss")  # fmt: skip
@@ -117,6 +123,8 @@ class Trainer:
         self.transitions = 0
         self.updates = 0
         self.writer = _tensorboard(out) if tensorboard else None
+        # Checked before the first episode: a run that cannot select says so at once.
+        self.selection_keys = selection.selection_keys(self.env.ds) if config.select else []
 
     # ------------------------------------------------------------------------------ episodes
 
@@ -249,13 +257,37 @@ class Trainer:
                 if self.episode % self.config.checkpoint_every == 0 or self.episode == episodes:
                     f.flush()
                     os.fsync(f.fileno())
+                    if self.config.select:
+                        self.keep_snapshot()
                     self.save_checkpoint()
                 if progress is not None:
                     progress(self.episode, episodes, log)
-        save_weights(self.out / WEIGHTS_NAME, self.agent.actors, self.config, self.shape,
-                     self.n)  # fmt: skip
+        if not self.config.select:
+            save_weights(self.out / WEIGHTS_NAME, self.agent.actors, self.config, self.shape,
+                         self.n)  # fmt: skip
+        else:
+            self.ship_best()
         if self.writer is not None:
             self.writer.close()
+
+    def keep_snapshot(self) -> None:
+        """Keep this checkpoint's actors and log how they play the validation episodes."""
+        path = selection.snapshot_path(self.out, self.episode)
+        path.parent.mkdir(exist_ok=True)
+        save_weights(path, self.agent.actors, self.config, self.shape, self.n)
+        # Played from the file, as shipped (fresh actors in evaluation mode).
+        meta, actors = load_weights(path)
+        result = selection.evaluate(actors, bool(meta["distance_inputs"]), self.env.ds,
+                                    self.selection_keys, self.episode)  # fmt: skip
+        selection.append(self.out / selection.SELECTION_NAME, result)
+
+    def ship_best(self) -> None:
+        """weights.pt: the snapshot the rule picks; weights-last.pt: the last actors."""
+        log = self.out / selection.SELECTION_NAME
+        chosen = selection.best(selection.read_selection(log))
+        save_weights(self.out / LAST_WEIGHTS, self.agent.actors, self.config, self.shape, self.n)
+        shutil.copyfile(selection.snapshot_path(self.out, chosen.episode), self.out / WEIGHTS_NAME)
+        selection.mark(log, chosen)
 
     def _tensorboard(self, log: EpisodeLog) -> None:
         if self.writer is None:
@@ -321,6 +353,7 @@ class Trainer:
         except (OSError, RuntimeError, KeyError, TypeError, ValueError, EOFError) as exc:
             raise TrainingError(f"{folder}: the checkpoint does not load ({exc})") from None
         _keep_rows(self.out / LOG_NAME, self.episode)
+        selection.keep_until(self.out / selection.SELECTION_NAME, self.episode)
 
 
 def train(config: TrainingConfig, out: Path, seed: int, episodes: int | None = None,

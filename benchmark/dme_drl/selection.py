@@ -1,0 +1,140 @@
+"""Checkpoint selection by rule: every checkpoint's actors are kept and played on a fixed set of
+validation episodes, and the weights a run ships are the best by :data:`RULE`, chosen by the
+command, not by a person reading a curve.
+
+The episodes (:func:`selection_keys`) are the dataset's frozen validation episodes: every
+validation map, condition and start corner, replicate 0 (160 on usar-v2, 200 on floorplan-v2),
+played exactly as a benchmark run plays them (the same controller and inference, the episode's
+own frozen schedule and policy seeds), so nothing the training draws is consumed. ``selection.csv``
+holds one row per checkpoint; ``snapshots/episode-NNNNN.pt`` the actors of each.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from benchmark.dataset import Dataset
+from benchmark.dme_drl.acting import actor_factory
+from benchmark.dme_drl.model import Actor
+from benchmark.sim.episode import run_episode
+from benchmark.sim.metrics import episode_metrics
+from benchmark.sim.schedule import EpisodeKey
+
+SELECTION_NAME = "selection.csv"
+SNAPSHOTS = "snapshots"
+SELECTION_FIELDS = ("episode", "episodes", "steps", "distance", "completed", "selected")
+RULE = (
+    "lowest mean steps on the validation episodes (an episode not completed counts T_max); "
+    "ties go to the earlier checkpoint"
+)
+
+
+class SelectionError(Exception):
+    """A run that asks for selection on a dataset without a validation split, or a selection
+    log that does not read; the message names the dataset or file."""
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """One row of ``selection.csv``."""
+
+    episode: int
+    """Training episodes done when the actors were kept."""
+    episodes: int
+    """Validation episodes played."""
+    steps: float
+    distance: float
+    completed: float
+    """Share of the validation episodes completed."""
+
+    def row(self, selected: bool = False) -> dict[str, object]:
+        return {
+            "episode": self.episode, "episodes": self.episodes, "steps": f"{self.steps:.4f}",
+            "distance": f"{self.distance:.4f}", "completed": f"{self.completed:.4f}",
+            "selected": int(selected),
+        }  # fmt: skip
+
+
+def selection_keys(ds: Dataset) -> list[EpisodeKey]:
+    """Every validation map, condition and start corner, replicate 0."""
+    if ds.split_size("validation") == 0:
+        raise SelectionError(
+            f"dataset {ds.id} has no validation split to select checkpoints on; train on its "
+            "version with one (usar-v2, floorplan-v2), or set select = false"
+        )
+    return [k for k in ds.episode_keys("validation") if k.replicate == 0]
+
+
+def snapshot_path(out: Path, episode: int) -> Path:
+    return out / SNAPSHOTS / f"episode-{episode:05d}.pt"
+
+
+def evaluate(actors: list[Actor], distance_inputs: bool, ds: Dataset,
+             keys: list[EpisodeKey], episode: int) -> Checkpoint:  # fmt: skip
+    """Play ``keys`` with the actors' best allowed directions, as a benchmark run does."""
+    factory = actor_factory(actors, distance_inputs)
+    steps, distance, completed = [], [], []
+    for key in keys:
+        spec = ds.episode(key)
+        m = episode_metrics(run_episode(factory, spec).trajectory, spec.rules)
+        steps.append(m.steps if m.completed else spec.rules.t_max)
+        distance.append(m.distance)
+        completed.append(m.completed)
+    return Checkpoint(episode, len(keys), float(np.mean(steps)), float(np.mean(distance)),
+                      float(np.mean(completed)))  # fmt: skip
+
+
+def read_selection(path: Path) -> list[Checkpoint]:
+    """The rows of a selection log (without their ``selected`` mark)."""
+    try:
+        with path.open(newline="") as f:
+            rows = list(csv.DictReader(f))
+        return [_checkpoint(r) for r in rows]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise SelectionError(f"{path}: not a selection log ({exc})") from None
+
+
+def _checkpoint(r: dict[str, str]) -> Checkpoint:
+    numbers = (float(r["steps"]), float(r["distance"]), float(r["completed"]))
+    return Checkpoint(int(r["episode"]), int(r["episodes"]), *numbers)
+
+
+def append(path: Path, checkpoint: Checkpoint) -> None:
+    new = not path.exists()
+    with path.open("a", newline="") as f:
+        writer = csv.DictWriter(f, SELECTION_FIELDS, lineterminator="\n")
+        if new:
+            writer.writeheader()
+        writer.writerow(checkpoint.row())
+
+
+def keep_until(path: Path, episode: int) -> None:
+    """Drop rows of checkpoints after ``episode`` (a resumed run plays them again)."""
+    if path.exists():
+        kept = [c for c in read_selection(path) if c.episode <= episode]
+        path.unlink()
+        for c in kept:
+            append(path, c)
+
+
+def best(checkpoints: list[Checkpoint]) -> Checkpoint:
+    """The checkpoint :data:`RULE` picks."""
+    if not checkpoints:
+        raise SelectionError("no checkpoint was evaluated")
+    return min(checkpoints, key=lambda c: (c.steps, c.episode))
+
+
+def mark(path: Path, chosen: Checkpoint) -> None:
+    """Rewrite the log with the chosen row marked ``selected = 1``."""
+    rows = read_selection(path)
+    tmp = path.with_suffix(".tmp")
+    with tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, SELECTION_FIELDS, lineterminator="\n")
+        writer.writeheader()
+        for c in rows:
+            writer.writerow(c.row(c.episode == chosen.episode))
+    tmp.replace(path)
