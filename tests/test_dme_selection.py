@@ -13,8 +13,8 @@ import torch
 from benchmark.dataset import load_dataset
 from benchmark.dme_drl import selection
 from benchmark.dme_drl.config import TrainingConfig
-from benchmark.dme_drl.selection import Checkpoint, SelectionError
-from benchmark.dme_drl.train import LAST_WEIGHTS, LOG_NAME, WEIGHTS_NAME, train
+from benchmark.dme_drl.selection import LAST_WEIGHTS, Checkpoint, SelectionError
+from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME, train
 from benchmark.dme_drl.weights import load_weights
 
 SMALL = TrainingConfig(

@@ -75,8 +75,12 @@ def test_the_readme_installs_what_ci_installs() -> None:
     pips = [c for c in first_block() if c[:2] == ["pip", "install"]]
     ci = CI_RUN.read_text(encoding="utf-8")
     assert [c[2:] for c in pips] == [["torch==2.13.0"], ["-e", ".[dev]"]]
-    assert re.findall(r"pip install --quiet (torch==\S+)", ci) == ["torch==2.13.0"]
-    assert re.findall(r"pip install --quiet -e '([^']+)'", ci) == [".[dev]"]
+    assert re.findall(r"^python -m pip install --quiet (torch==\S+)", ci, re.M) == ["torch==2.13.0"]
+    assert re.findall(r"^python -m pip install --quiet -e '([^']+)'", ci, re.M) == [".[dev]"]
+    # Besides, AgileRL's venv (docs/env.md, "Recipes"), on the same PyTorch.
+    agilerl = r"^\.venv/agilerl/bin/python -m pip install --quiet "
+    assert re.findall(agilerl + r"(torch==\S+)", ci, re.M) == ["torch==2.13.0"]
+    assert re.findall(agilerl + r"-e '([^']+)'", ci, re.M) == [".[agilerl]"]
     # The CPU-only line installs the same PyTorch, from the index .ci/run takes from the same name.
     cpu = [b.strip() for b in bash_blocks() if "--index-url" in b]
     assert cpu == ['pip install torch==2.13.0 --index-url "$PYTORCH_CPU_INDEX"']

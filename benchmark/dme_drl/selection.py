@@ -12,6 +12,8 @@ holds one row per checkpoint; ``snapshots/episode-NNNNN.pt`` the actors of each.
 from __future__ import annotations
 
 import csv
+import shutil
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,12 +22,15 @@ import numpy as np
 from benchmark.dataset import Dataset
 from benchmark.dme_drl.acting import actor_factory
 from benchmark.dme_drl.model import Actor
+from benchmark.dme_drl.weights import WEIGHTS_NAME, load_weights
 from benchmark.sim.episode import run_episode
 from benchmark.sim.metrics import episode_metrics
 from benchmark.sim.schedule import EpisodeKey
 
 SELECTION_NAME = "selection.csv"
 SNAPSHOTS = "snapshots"
+LAST_WEIGHTS = "weights-last.pt"
+"""With selection, the actors at the end of the run (``weights.pt`` is the chosen snapshot)."""
 SELECTION_FIELDS = ("episode", "episodes", "steps", "distance", "completed", "selected")
 RULE = (
     "lowest mean steps on the validation episodes (an episode not completed counts T_max); "
@@ -138,3 +143,25 @@ def mark(path: Path, chosen: Checkpoint) -> None:
         for c in rows:
             writer.writerow(c.row(c.episode == chosen.episode))
     tmp.replace(path)
+
+
+def keep(out: Path, episode: int, save: Callable[[Path], None], ds: Dataset,
+         keys: list[EpisodeKey]) -> None:  # fmt: skip
+    """Save a checkpoint's actors (``save(path)``) as a snapshot, play it on ``keys`` from the
+    file, as it would be shipped (fresh actors in evaluation mode), and log the result."""
+    path = snapshot_path(out, episode)
+    path.parent.mkdir(exist_ok=True)
+    save(path)
+    meta, actors = load_weights(path)
+    append(out / SELECTION_NAME, evaluate(actors, bool(meta["distance_inputs"]), ds, keys, episode))
+
+
+def ship(out: Path, save: Callable[[Path], None]) -> Checkpoint:
+    """weights.pt: the snapshot the rule picks, marked in the log; weights-last.pt: the last
+    actors (``save(path)``)."""
+    log = out / SELECTION_NAME
+    chosen = best(read_selection(log))
+    save(out / LAST_WEIGHTS)
+    shutil.copyfile(snapshot_path(out, chosen.episode), out / WEIGHTS_NAME)
+    mark(log, chosen)
+    return chosen

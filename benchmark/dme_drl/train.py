@@ -35,13 +35,11 @@ from benchmark.dme_drl.features import HISTORY, DecisionInputs
 from benchmark.dme_drl.maddpg import MADDPG
 from benchmark.dme_drl.replay import ReplayBuffer
 from benchmark.dme_drl.sectors import N_DIRECTIONS
-from benchmark.dme_drl.weights import WEIGHTS_NAME, load_weights, save_weights
+from benchmark.dme_drl.weights import WEIGHTS_NAME, save_weights
 from benchmark.envs.exploration import ExplorationEnv
 
 LOG_NAME = "log.csv"
 CHECKPOINT = "checkpoint"
-LAST_WEIGHTS = "weights-last.pt"
-"""With selection, the actors at the end of the run (``weights.pt`` is the chosen snapshot)."""
 LOG_FIELDS = ("episode", "map", "condition", "start", "steps", "completed", "coverage",
               "team_reward", "distance", "decisions", "transitions", "updates",
               "actor_loss", "critic_loss")  # fmt: skip
@@ -262,32 +260,22 @@ class Trainer:
                     self.save_checkpoint()
                 if progress is not None:
                     progress(self.episode, episodes, log)
-        if not self.config.select:
-            save_weights(self.out / WEIGHTS_NAME, self.agent.actors, self.config, self.shape,
-                         self.n)  # fmt: skip
-        else:
+        if self.config.select:
             self.ship_best()
+        else:
+            self.save_actors(self.out / WEIGHTS_NAME)
         if self.writer is not None:
             self.writer.close()
 
     def keep_snapshot(self) -> None:
         """Keep this checkpoint's actors and log how they play the validation episodes."""
-        path = selection.snapshot_path(self.out, self.episode)
-        path.parent.mkdir(exist_ok=True)
-        save_weights(path, self.agent.actors, self.config, self.shape, self.n)
-        # Played from the file, as shipped (fresh actors in evaluation mode).
-        meta, actors = load_weights(path)
-        result = selection.evaluate(actors, bool(meta["distance_inputs"]), self.env.ds,
-                                    self.selection_keys, self.episode)  # fmt: skip
-        selection.append(self.out / selection.SELECTION_NAME, result)
+        selection.keep(self.out, self.episode, self.save_actors, self.env.ds, self.selection_keys)
 
     def ship_best(self) -> None:
-        """weights.pt: the snapshot the rule picks; weights-last.pt: the last actors."""
-        log = self.out / selection.SELECTION_NAME
-        chosen = selection.best(selection.read_selection(log))
-        save_weights(self.out / LAST_WEIGHTS, self.agent.actors, self.config, self.shape, self.n)
-        shutil.copyfile(selection.snapshot_path(self.out, chosen.episode), self.out / WEIGHTS_NAME)
-        selection.mark(log, chosen)
+        selection.ship(self.out, self.save_actors)
+
+    def save_actors(self, path: Path) -> None:
+        save_weights(path, self.agent.actors, self.config, self.shape, self.n)
 
     def _tensorboard(self, log: EpisodeLog) -> None:
         if self.writer is None:
