@@ -3,6 +3,7 @@ its defining behaviour (a teammate's repulsion sends a robot elsewhere) and its 
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -206,6 +207,30 @@ def test_repulsion_sends_the_second_robot_away_from_the_first(dvf_policy) -> Non
     nf = load_submission(BASELINES / "nearest_frontier").factory
     for mates in (cells, [None, (1, 9)]):
         assert nf(context(1, 2, local.shape)).act(observe(local, 1, mates, 5)) == Action.to((1, 5))
+
+
+def test_a_teammate_out_of_contact_for_over_forget_steps_no_longer_repels(dvf_policy) -> None:
+    # The corridor above, robot 0 last seen at col 8 some steps ago. Within FORGET steps its
+    # spread lowers robot 1's rewards (met a step ago, it turns robot 1 east); a step later it
+    # is forgotten: the rewards are the gains, and robot 1 plans as if alone.
+    local = corridor_map()
+    forget = dvf_policy.FORGET
+    assert forget == 10
+
+    def decide(steps_ago: int) -> tuple[Action, bool]:
+        robot = dvf_policy.make_policy(context(1, 2, local.shape))
+        obs = observe(local, 1, [(1, 8), (1, 9)], 20)
+        obs = dataclasses.replace(obs, teammate_seen_at=(20 - steps_ago, 20))
+        remembered = [k for _, k in robot.teammates(obs)]
+        assert remembered == ([steps_ago] if steps_ago <= forget else [])
+        action = robot.act(obs)
+        plan = robot.last_plan
+        return action, bool((plan.state_reward < plan.state_gain).any())
+
+    assert decide(1) == (Action(move=E), True)
+    assert decide(forget)[1] and not decide(forget + 1)[1]
+    alone = dvf_policy.make_policy(context(1, 2, local.shape))
+    assert decide(forget + 1)[0] == alone.act(observe(local, 1, [None, (1, 9)], 20))
 
 
 def open_field_spec() -> HandSpec:

@@ -46,6 +46,10 @@ PATIENCE = 2
 one step without the repulsion: breaks standoffs of mutually repelled robots."""
 MISSES = 3
 """Scans from a cell after which a cell its gain still counts is taken as hidden from it."""
+FORGET = 10
+"""Steps out of contact after which a teammate no longer repels (since 1.2.0): its spread then
+covers most of the robot's known map, a faint uniform tax that changes every state's reward at
+every step, which is where most of 1.1.0's backups went."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,6 +61,7 @@ class DVFParams:
     max_sweeps: int = MAX_SWEEPS
     misses: int = MISSES
     patience: int = PATIENCE
+    forget: int = FORGET
 
 
 @dataclass(frozen=True, slots=True)
@@ -247,7 +252,8 @@ class DVFExplorer:
         """Steps in a row this robot stayed on a cell with no gain while its map had gain."""
 
     def teammates(self, obs: Observation) -> list[tuple[tuple[int, int], int]]:
-        """(last known cell, steps it may have moved since) of every teammate met so far."""
+        """(last known cell, steps it may have moved since) of every teammate met in the last
+        ``forget`` steps."""
         out = []
         for j, (cell, seen) in enumerate(
             zip(obs.teammate_positions, obs.teammate_seen_at, strict=True)
@@ -256,7 +262,9 @@ class DVFExplorer:
                 continue
             # Seen after its move of step `seen`; by the end of this step it makes step - seen
             # more moves (1 when it was met in the last step: DVF's one-step Pr(s' | s_j)).
-            out.append(((int(cell[0]), int(cell[1])), obs.step - seen))
+            moves = obs.step - seen
+            if moves <= self.params.forget:
+                out.append(((int(cell[0]), int(cell[1])), moves))
         return out
 
     def note_scan(self, obs: Observation) -> None:
