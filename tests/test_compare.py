@@ -145,6 +145,7 @@ def test_maps_with_unequal_shared_episodes_keep_their_weight(runs: dict, tmp_pat
     assert (flat.mean, flat.low, flat.high) == pytest.approx((2.0, 2.0, 2.0))
 
 
+@pytest.mark.slow  # 480-episode records, scored both ways: 10 s
 def test_full_records_agree_with_the_scores_paired_difference(
     tmp_path_factory: pytest.TempPathFactory,
 ) -> None:
