@@ -50,6 +50,10 @@ class RobotContext:
     dataset: str | None = None
     """The frozen dataset's id (e.g. ``usar-v1``), so a trained method can take the weights it
     trained for that track; None for an episode from no dataset."""
+    training_run: int | None = None
+    """Which of a submission's independent training runs plays (the seed it was trained with,
+    as its ``submission.toml`` declares under ``training_runs``); None: its default weights,
+    all a method with one run ever sees."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -25,6 +25,15 @@ if TYPE_CHECKING:
     from benchmark.harness.records import RunOptions
     from benchmark.harness.runner import RunSummary
 
+TrainingRunOption = Annotated[
+    int | None,
+    typer.Option(
+        min=0,
+        help="Play this training run: the seed the manifest's training_runs names "
+        "(default: the submission's default weights).",
+    ),
+]
+
 
 def run(
     submission: SubmissionArg,
@@ -67,14 +76,15 @@ def run(
         typer.Option(min=1, help="Memory limit per policy process, MiB (with --isolated)."),
     ] = None,
     setup_timeout: SetupTimeoutOption = 120.0,
+    training_run: TrainingRunOption = None,
 ) -> None:
     """Run a submission over a dataset's protocol into a resumable, verifiable run record."""
     name, ds, options = _run_options(
         submission, dataset, split, conditions, starts, replicates, maps, limit=limit,
         isolated=isolated, decision_timeout=decision_timeout, memory_mb=memory_mb,
-        setup_timeout=setup_timeout,
+        setup_timeout=setup_timeout, training_run=training_run,
     )  # fmt: skip
-    folder = out or default_folder(name, ds.id, split)
+    folder = out or default_folder(name, ds.id, split, training_run)
     n_workers = workers or os.cpu_count() or 1
     summary = _run_with_bar(
         submission, options, folder, name, workers=n_workers, executor=executor, address=address
@@ -83,10 +93,17 @@ def run(
     _report(summary, folder)
 
 
-def default_folder(name: str, dataset: str, split: str) -> Path:
+def default_folder(name: str, dataset: str, split: str, training_run: int | None = None) -> Path:
     """Where a run goes without ``--out``: a scratch folder git ignores, never a committed record
-    (those are written on purpose, with ``--out submissions/<name>/runs/<dataset>-<split>``)."""
-    return PACKAGE_ROOT / "out" / name / f"{dataset}-{split}"
+    (those are written on purpose, with ``--out submissions/<name>/runs/<dataset>-<split>``).
+    A training run's folder ends in ``-run<K>``; the default weights' has no suffix."""
+    return PACKAGE_ROOT / "out" / name / run_folder_name(dataset, split, training_run)
+
+
+def run_folder_name(dataset: str, split: str, training_run: int | None = None) -> str:
+    """``usar-v1-test``, or ``usar-v1-test-run3`` for training run 3."""
+    suffix = "" if training_run is None else f"-run{training_run}"
+    return f"{dataset}-{split}{suffix}"
 
 
 def _run_options(
@@ -102,8 +119,9 @@ def _run_options(
     """The submission's name, the dataset and the run's options, the comma-separated selections
     parsed; a bad option exits 2."""
     from benchmark.dataset import DatasetError, load_dataset
+    from benchmark.dataset.store import track_of
     from benchmark.harness.runner import default_options
-    from benchmark.harness.submission import SubmissionError, read_manifest
+    from benchmark.harness.submission import MANIFEST_NAME, SubmissionError, read_manifest
 
     try:
         manifest = read_manifest(submission)
@@ -116,6 +134,9 @@ def _run_options(
             ds.condition_index(name)
         for corner in options.starts:
             ds.start_index(corner)
+        manifest.check_training_run(
+            track_of(ds.id), options.training_run, submission / MANIFEST_NAME
+        )
     except (SubmissionError, DatasetError, ValueError) as exc:
         raise fail(str(exc)) from None
     return manifest.name, ds, options

@@ -16,7 +16,7 @@ from benchmark.dme_drl.features import DecisionInputs
 from benchmark.dme_drl.inference import CachedChooser, NumpyActor
 from benchmark.dme_drl.model import Actor
 from benchmark.dme_drl.weights import WEIGHTS_NAME, load_weights
-from benchmark.harness.submission import MANIFEST_NAME, read_manifest
+from benchmark.harness.submission import MANIFEST_NAME, SubmissionManifest, read_manifest
 
 
 class DMERobot:
@@ -55,28 +55,57 @@ def random_direction_factory(distance_inputs: bool) -> PolicyFactory:
     return make
 
 
-def track_weights(folder: Path, table: Mapping[str, str], dataset: str | None) -> Path:
+def track_weights(
+    folder: Path, table: Mapping[str, str], dataset: str | None, training_run: int | None = None
+) -> Path:
     """The weights a submission uses on ``dataset``: ``TRACK/weights.pt``, where TRACK is the
-    dataset of the split its ``trained_on`` table names for ``dataset``."""
+    dataset of the split its ``trained_on`` table names for ``dataset``; for training run K
+    (``RobotContext.training_run``, the seed it trained with), ``TRACK/run-K/weights.pt``."""
     split = table.get(dataset) if dataset else None
     if split is None:
         raise ValueError(
             f"{folder / MANIFEST_NAME}: field 'trained_on' has no weights for dataset "
             f"{dataset!r} (it has: {', '.join(table) or 'no table of datasets'})"
         )
-    return folder / split.split("/")[0] / WEIGHTS_NAME
+    track = folder / split.split("/")[0]
+    return track / WEIGHTS_NAME if training_run is None else track / run_folder(training_run)
+
+
+def run_folder(training_run: int) -> str:
+    """Where training run K's weights lie inside its track's folder."""
+    return f"run-{training_run}/{WEIGHTS_NAME}"
+
+
+def check_run_weights(folder: Path, manifest: SubmissionManifest) -> None:
+    """Every declared training run's weights are listed under ``[files]``, so their sha256 is
+    checked like the default weights' (``benchmark.harness.submission.check_files``)."""
+    table = manifest.trained_on if isinstance(manifest.trained_on, dict) else {}
+    for dataset in sorted(manifest.training_runs or {}):
+        for run in manifest.runs_for(dataset):
+            rel = track_weights(folder, table, dataset, run).relative_to(folder).as_posix()
+            if rel not in manifest.files:
+                raise ValueError(
+                    f"{folder / MANIFEST_NAME}: field 'training_runs' names run {run} of "
+                    f"{dataset!r}, but field 'files' does not list {rel!r} with its sha256"
+                )
 
 
 def shipped_factory(folder: Path) -> PolicyFactory:
     """Robots of a submission that ships weights per track: each episode's robots follow the
-    actors trained for its dataset (``RobotContext.dataset``). The manifest is read once, and
-    each weights file loaded once, by this factory: a reloaded submission builds a new one."""
-    trained_on = read_manifest(folder).trained_on
+    actors trained for its dataset (``RobotContext.dataset``), of the training run it names
+    (``RobotContext.training_run``; None: the track's default weights). The manifest is read
+    once, and each weights file loaded once, by this factory: a reloaded submission builds a new
+    one."""
+    manifest = read_manifest(folder)
+    check_run_weights(folder, manifest)
+    trained_on = manifest.trained_on
     table = trained_on if isinstance(trained_on, dict) else {}
     loaded: dict[Path, tuple[dict, PolicyFactory]] = {}
 
     def make(ctx: RobotContext) -> Policy:
-        weights = track_weights(folder, table, ctx.dataset)
+        if ctx.training_run is not None and ctx.dataset is not None:
+            manifest.check_training_run(ctx.dataset, ctx.training_run, folder / MANIFEST_NAME)
+        weights = track_weights(folder, table, ctx.dataset, ctx.training_run)
         if weights not in loaded:
             torch.set_num_threads(1)  # one small decision at a time: more threads only add overhead
             meta, actors = load_weights(weights)

@@ -3,10 +3,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 from typing import Any
 
+from benchmark.api.policy import PolicyFactory
 from benchmark.dataset import Dataset, load_dataset
 from benchmark.harness.records import CompactTrajectory, EpisodeLine, RunOptions
 from benchmark.harness.run_plan import line_key
@@ -34,6 +36,14 @@ def record_episode(ds: Dataset, key: EpisodeKey, result: EpisodeResult) -> Episo
         trajectory_sha256=traj.digest(),
         checksum="",
     )
+
+
+def with_training_run(factory: PolicyFactory, training_run: int | None) -> PolicyFactory:
+    """The factory, its robots told which training run plays. The training run is the method's,
+    not the episode's, so the harness adds it here rather than the simulator's episode spec."""
+    if training_run is None:
+        return factory
+    return lambda ctx: factory(dataclasses.replace(ctx, training_run=training_run))
 
 
 Played = tuple[str, float, bool, str]
@@ -87,10 +97,13 @@ class EpisodePlayer:
                     self.options.decision_timeout,
                     memory,
                     setup_timeout=self.options.setup_timeout,
+                    training_run=self.options.training_run,
                 )
             return self._isolated.run(spec)
         if self._factory is None:
-            self._factory = load_factory(self.folder, self.entry_point)
+            self._factory = with_training_run(
+                load_factory(self.folder, self.entry_point), self.options.training_run
+            )
             self._timer = DecisionTimer(self.options.decision_timeout).__enter__()
         return run_episode(self._factory, spec, timer=self._timer)
 

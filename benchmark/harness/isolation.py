@@ -41,7 +41,9 @@ SETUP_TIMEOUT_S = 120.0
 """Default bound on starting a sandbox and on building one robot's policy for an episode."""
 
 
-def _context_fields(ctx: RobotContext, seed: np.random.SeedSequence) -> dict[str, Any]:
+def _context_fields(
+    ctx: RobotContext, seed: np.random.SeedSequence, training_run: int | None
+) -> dict[str, Any]:
     return {
         "robot": ctx.robot,
         "n_robots": ctx.n_robots,
@@ -50,6 +52,7 @@ def _context_fields(ctx: RobotContext, seed: np.random.SeedSequence) -> dict[str
         "comm_range": ctx.comm_range,
         "t_max": ctx.t_max,
         "dataset": ctx.dataset,
+        "training_run": training_run,
         "seed": seed,
     }
 
@@ -151,8 +154,9 @@ class IsolatedRunner:
     building a policy, ``memory_bytes`` (and ``limits``) each policy process. A sandbox that hangs,
     dies or overruns is stopped, the episode is recorded as failed, and a fresh sandbox serves the
     next one. ``outputs`` holds, after each episode, what each robot's policy printed (at most
-    ``output_bytes``, then a truncation marker). Raises :class:`SandboxUnavailable` where no
-    sandbox can be built.
+    ``output_bytes``, then a truncation marker). ``training_run`` is told to every robot
+    (``RobotContext.training_run``). Raises :class:`SandboxUnavailable` where no sandbox can be
+    built.
     """
 
     def __init__(
@@ -164,8 +168,10 @@ class IsolatedRunner:
         setup_timeout: float = SETUP_TIMEOUT_S,
         limits: Limits | None = None,
         output_bytes: int = 64 << 10,
+        training_run: int | None = None,
     ) -> None:
         require_sandbox()
+        self.training_run = training_run
         self.folder, self.entry_point = Path(folder).resolve(), entry_point
         self.decision_timeout, self.setup_timeout = decision_timeout, setup_timeout
         self.limits = dataclasses.replace(limits or Limits(), memory_bytes=memory_bytes)
@@ -221,7 +227,8 @@ class IsolatedRunner:
                 robot_contexts(spec), spec.policy_seeds, self.sandboxes, strict=True
             ):
                 box.in_episode = True
-                box.ask(("new", _context_fields(ctx, seed)), self.setup_timeout, ctx.robot, 0)
+                fields = _context_fields(ctx, seed, self.training_run)
+                box.ask(("new", fields), self.setup_timeout, ctx.robot, 0)
         except PolicyError as exc:
             error = str(exc)
         if error is None:

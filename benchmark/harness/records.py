@@ -12,9 +12,17 @@ from __future__ import annotations
 import hashlib
 import os
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializerFunctionWrapHandler,
+    StrictInt,
+    ValidationError,
+    model_serializer,
+)
 
 from benchmark.harness.submission import SubmissionManifest
 from benchmark.harness.submission import (
@@ -104,6 +112,17 @@ class RunOptions(_Strict):
     """Memory limit of each policy process, MiB (isolated runs only; None: no limit)."""
     setup_timeout: float = Field(default=120.0, gt=0, allow_inf_nan=False)
     """Seconds a sandbox may take to start and a robot's policy to be built (isolated runs)."""
+    training_run: StrictInt | None = Field(default=None, ge=0)
+    """Which of the submission's training runs played, by the seed it trained with (its
+    manifest's ``training_runs``); None: its default weights."""
+
+    @model_serializer(mode="wrap")
+    def _leave_out_default_run(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # A run of the default weights writes its options exactly as before the field existed.
+        data = handler(self)
+        if self.training_run is None:
+            data.pop("training_run", None)
+        return data
 
 
 class Machine(_Strict):
@@ -167,6 +186,8 @@ class Provenance(_Strict):
             "submission.code_sha256": self.submission.code_sha256,
             "dataset": self.dataset.model_dump(),
             **{f"options.{k}": v for k, v in self.options.model_dump().items()},
+            # Named even when None (left out of the dump), so a resume asks for the same run.
+            "options.training_run": self.options.training_run,
         }
 
 

@@ -77,6 +77,9 @@ def plan_run(folder: Path, options: RunOptions) -> tuple[Submission, Dataset, li
         sub = load_submission(folder)
     # A held-out round of a track takes the track's weights.
     sub.manifest.check_dataset(track_of(options.dataset), folder / MANIFEST_NAME)
+    sub.manifest.check_training_run(
+        track_of(options.dataset), options.training_run, folder / MANIFEST_NAME
+    )
     ds = load_dataset(options.dataset)
     ds.verify_files()  # a tampered dataset is refused before any episode runs
     keys = select_keys(ds, options)

@@ -14,9 +14,18 @@ import sys
 import types
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializerFunctionWrapHandler,
+    StrictInt,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from benchmark.api.policy import PolicyFactory
 from benchmark.validation import read_toml_model
@@ -32,6 +41,8 @@ MANIFEST_MAX_BYTES = 64 << 10
 """The largest ``submission.toml`` read: the text fields' limits, with room to spare."""
 
 _Line = Annotated[str, Field(min_length=1, max_length=300)]
+_Seed = Annotated[StrictInt, Field(ge=0, le=2**32 - 1)]
+"""A training run's name: the seed it trained with (what ``numpy``'s seeding takes)."""
 
 
 class SubmissionManifest(BaseModel):
@@ -64,6 +75,48 @@ class SubmissionManifest(BaseModel):
     it runs on those datasets only."""
     files: dict[str, str] = Field(default_factory=dict, max_length=200)
     """Extra files it needs (weights), relative path -> sha256."""
+    training_runs: dict[str, Annotated[list[_Seed], Field(max_length=100)]] | None = Field(
+        default=None, max_length=50
+    )
+    """For a trained method shipping several independent training runs: a table from each
+    dataset it runs on to the runs it ships for it, each named by the seed it trained with
+    (``"usar-v1" = [0, 1, 2, 3, 4]``). ``mre-bench run --training-run K`` plays run K; without
+    it the submission's default weights play. None: one run (the default weights) everywhere."""
+
+    @model_serializer(mode="wrap")
+    def _leave_out_unset_runs(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # A manifest without training runs dumps exactly as before the field existed, so the
+        # records made from it (which embed it) keep their bytes.
+        data = handler(self)
+        if self.training_runs is None:
+            data.pop("training_runs", None)
+        return data
+
+    @field_validator("training_runs")
+    @classmethod
+    def _distinct_runs(cls, value: dict[str, list[int]] | None) -> dict[str, list[int]] | None:
+        for dataset, runs in (value or {}).items():
+            if not runs:
+                raise ValueError(f"{dataset!r} lists no run; leave the dataset out instead")
+            if len(set(runs)) != len(runs):
+                raise ValueError(f"{dataset!r} lists a seed twice: {runs}; runs must be distinct")
+        return value
+
+    @model_validator(mode="after")
+    def _runs_of_trained_datasets(self) -> SubmissionManifest:
+        if self.training_runs is None:
+            return self
+        if not self.trained:
+            raise ValueError(
+                "field 'training_runs': an untrained method has no training runs (trained = false)"
+            )
+        for dataset in self.training_runs:
+            if not self.meant_for(dataset):
+                raise ValueError(
+                    f"field 'training_runs': dataset {dataset!r} is not one 'trained_on' "
+                    "has weights for"
+                )
+        return self
 
     @field_validator("trained_on")
     @classmethod
@@ -90,6 +143,22 @@ class SubmissionManifest(BaseModel):
         if isinstance(self.trained_on, dict):
             return dataset in self.trained_on
         return (self.trained_on or "").startswith(f"{dataset}/")
+
+    def runs_for(self, dataset: str) -> list[int]:
+        """The training runs it ships for ``dataset``, by seed (empty: the default weights only)."""
+        return list((self.training_runs or {}).get(dataset, []))
+
+    def check_training_run(self, dataset: str, training_run: int | None, where: Path) -> None:
+        """Refuse a training run the manifest does not declare for ``dataset``."""
+        if training_run is None:
+            return
+        runs = self.runs_for(dataset)
+        if training_run not in runs:
+            has = f"has runs {runs}" if runs else "declares no training run"
+            raise SubmissionError(
+                f"{where}: field 'training_runs' {has} for dataset {dataset!r}; "
+                f"no run {training_run}"
+            )
 
     def check_dataset(self, dataset: str, where: Path) -> None:
         """Refuse a dataset a per-track ``trained_on`` table has no weights for."""

@@ -56,6 +56,7 @@ def ranking_csv(ranking: Ranking, entries: dict[tuple[str, str], Entry],
     header = ["position", "letters", "method"]
     header += [f"{m}_{part}" for m in metrics for part in ("mean", "low", "high")]
     header += ["diff_steps_mean", "diff_steps_low", "diff_steps_high", "won", "tied", "failed"]
+    header += ["runs"]
     rows: list[list[Cell]] = []
     for position, rr in enumerate(ranking.rows, start=1):
         entry = entries.get((rr.name, ranking.dataset))
@@ -68,7 +69,9 @@ def ranking_csv(ranking: Ranking, entries: dict[tuple[str, str], Entry],
         vs = cond.metrics["steps"].vs_reference if cond and "steps" in cond.metrics else None
         d = vs.difference if vs else None
         row += [d.mean, d.low, d.high, vs.won, vs.tied] if vs and d else [None] * 5
-        rows.append([*row, cond.failed if cond else None])
+        rows.append(
+            [*row, cond.failed if cond else None, len(entry.training_runs) if entry else None]
+        )
     return CsvTable(f"{CSV}/{slug(ranking.dataset)}--{slug(ranking.condition)}.csv", header, rows)
 
 

@@ -15,6 +15,12 @@ from benchmark.scoring.scores import METRICS, Entry
 FIGURE_SCALE = 1.3
 """CSS pixels per figure pixel (96 per inch): figures are drawn at paper size, shown larger."""
 
+RUN_DOTS = (
+    " Where a method has several training runs, a dot over its bar marks each run's mean, and "
+    "its interval takes the runs' variation in."
+)
+"""What the bar figures' captions say of their per-run points."""
+
 Draw = Callable[[Path], tuple[float, float]]
 """Draws a figure into the path given; returns its size in inches."""
 
@@ -57,19 +63,20 @@ def dataset_figures(
     figure(
         "steps-distance", "Steps and distance per condition",
         "Mean steps to full coverage (T_max where never reached) and mean team distance per "
-        "condition, with 95 % intervals; lower is better (the thesis' figure 17).",
+        f"condition, with 95 % intervals; lower is better (the thesis' figure 17).{RUN_DOTS}",
         lambda p: plots.metric_bars(entries, ["steps", "distance"], styles, p, directions),
     )  # fmt: skip
     figure(
         "local-interactions", "Local interactions per condition",
         "Mean number of times a pair of robots came into communication range, with 95 % "
-        "intervals (the thesis' figure 21).",
+        f"intervals (the thesis' figure 21).{RUN_DOTS}",
         lambda p: plots.metric_bars(entries, ["local_interactions"], styles, p, directions),
     )  # fmt: skip
     figure(
         "objective", "Objective per condition",
         "Mean objective (the thesis' equation 4: coverage per team distance, summed over 9000 "
-        "points of the episode), with 95 % intervals; higher is better (the thesis' figure 22).",
+        "points of the episode), with 95 % intervals; higher is better (the thesis' figure 22)."
+        f"{RUN_DOTS}",
         lambda p: plots.metric_bars(entries, ["objective"], styles, p, directions),
     )  # fmt: skip
     figure(

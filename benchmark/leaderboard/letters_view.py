@@ -22,7 +22,7 @@ from benchmark.scoring.letters import Pair, compact_letters, distinguishable_pai
 from benchmark.scoring.scores import METRICS, Entry, Ranking, Scores
 
 Arrays = dict[str, np.ndarray]
-"""condition -> steps, float[maps, episodes per map]."""
+"""condition -> steps, float[runs, maps, episodes per map]."""
 
 
 @dataclass(frozen=True)
@@ -42,12 +42,25 @@ def _t_max(dataset: str) -> int | None:
 
 
 def step_arrays(entry: Entry, records_root: Path) -> Arrays | None:
-    """The steps of every episode of ``entry``'s record, per condition; None if unreadable."""
+    """The steps of every episode of ``entry``'s records (one per training run), per condition;
+    None if one is unreadable."""
     t_max = _t_max(entry.dataset)
     if t_max is None:
         return None
+    folders = entry.records or [entry.record]
+    runs = [r for f in folders if (r := _run_steps(records_root / f, t_max)) is not None]
+    if len(runs) != len(folders) or any(run.keys() != runs[0].keys() for run in runs):
+        return None
     try:
-        lines, _ = read_episodes(records_root / entry.record)
+        return {c: np.stack([run[c] for run in runs]) for c in runs[0]}
+    except ValueError:  # runs of different shapes
+        return None
+
+
+def _run_steps(folder: Path, t_max: int) -> Arrays | None:
+    """condition -> steps, float[maps, episodes per map], of one record."""
+    try:
+        lines, _ = read_episodes(folder)
     except (RecordError, OSError, ValidationError):
         return None
     by_condition: dict[str, list[tuple[int, float]]] = {}

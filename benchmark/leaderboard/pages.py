@@ -23,7 +23,7 @@ from benchmark.leaderboard.overview import MARKS, OVERALL_RULE, Overview
 from benchmark.leaderboard.plot_style import MethodStyle
 from benchmark.leaderboard.readmes import ReadmeView
 from benchmark.leaderboard.replays import ReplayView
-from benchmark.leaderboard.tables import COLUMNS, Table
+from benchmark.leaderboard.tables import COLUMNS, Table, runs_text
 from benchmark.leaderboard.text import (
     PROTOCOL_PAGE,
     interval_text,
@@ -95,6 +95,10 @@ class EntryView:
     figures: list[FigureView]
     replays: list[ReplayView] = field(default_factory=list)
     replay_note: str = ""
+    runs: str = ""
+    """How many training runs its scores are over, and what that means for the intervals."""
+    per_run: list[tuple[str, list[str], str]] = field(default_factory=list)
+    """With several runs: each condition's mean steps of every run, and the IQM over them."""
 
     @property
     def csv_base(self) -> str:
@@ -148,8 +152,30 @@ def entry_view(entry: Entry, scores: Scores) -> EntryView:
         entry=entry, anchor=f"{slug(entry.dataset)}--{slug(entry.split)}",
         paper=web_link(entry.paper), code=web_link(entry.code), conditions=conditions,
         metrics=metrics, paired=any(c and c.difference for m in metrics for c in m.cells),
-        per_map=per_map, figures=[],
+        per_map=per_map, figures=[], runs=runs_note(entry), per_run=_per_run(entry),
     )  # fmt: skip
+
+
+def runs_note(entry: Entry) -> str:
+    seeds = [r for r in entry.training_runs if r is not None]
+    if len(entry.training_runs) == 1:
+        which = f"seed {seeds[0]}" if seeds else "the default weights"
+        return f"1 run ({which}): its intervals cover the episodes' variation only, not the seed's"
+    return (
+        f"{runs_text(len(seeds))}, seeds {', '.join(map(str, seeds))}: every interval takes "
+        "the runs' variation in (a bootstrap over runs and episodes)"
+    )
+
+
+def _per_run(entry: Entry) -> list[tuple[str, list[str], str]]:
+    out = []
+    for cond in entry.conditions:
+        score = cond.metrics.get(RANK_METRIC)
+        if score is None or score.runs is None or score.runs.n_runs < 2:
+            continue
+        values = [number(v, RANK_METRIC) for v in score.runs.per_run]
+        out.append((cond.condition, values, number(score.runs.iqm.mean, RANK_METRIC)))
+    return out
 
 
 def _environment() -> Environment:

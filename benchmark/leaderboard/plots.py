@@ -74,6 +74,39 @@ def _points(
     return xs, np.array(mean), np.array(low), np.array(high)
 
 
+def run_points(
+    entry: Entry, metric: str, at: Sequence[tuple[str, float]], spread: float, scale: float = 1.0
+) -> tuple[list[float], list[float]]:
+    """(x, y) of each training run's mean of ``metric`` at each (condition, x) of ``at``, spread
+    across ``spread`` around x; none where the method has one run."""
+    xs: list[float] = []
+    ys: list[float] = []
+    for cond_name, x in at:
+        cond = condition(entry, cond_name)
+        runs = cond.metrics[metric].runs if cond and metric in cond.metrics else None
+        if runs is None or runs.n_runs < 2:
+            continue
+        offsets = np.linspace(-spread / 2, spread / 2, runs.n_runs)
+        xs += [x + float(o) for o in offsets]
+        ys += [v * scale for v in runs.per_run]
+    return xs, ys
+
+
+def _run_points(
+    ax: Axes, entry: Entry, metric: str, at: Sequence[tuple[str, float]], width: float,
+    scale: float,
+) -> float:  # fmt: skip
+    """Draw each training run's mean over its bar (a method with several runs); the highest."""
+    xs, ys = run_points(entry, metric, at, width * 0.6, scale)
+    if not xs:
+        return 0.0
+    ax.plot(
+        xs, ys, linestyle="none", marker="o", markersize=3.2, markerfacecolor="white",
+        markeredgecolor="#222222", markeredgewidth=0.7, zorder=3,
+    )  # fmt: skip
+    return max(ys)
+
+
 def _condition_ticks(ax: Axes, conditions: Sequence[tuple[str, float]]) -> None:
     ax.set_xticks(range(len(conditions)))
     ax.set_xticklabels([f"{name}\np_comm {p:g}" for name, p in conditions])
@@ -117,6 +150,7 @@ def metric_bars(
                         xs, m, yerr=_errors(m, lo, hi), fmt="none", ecolor="#222222",
                         elinewidth=0.9, capsize=2.0, capthick=0.9,
                     )  # fmt: skip
+                top = max(top, _run_points(ax, entry, metric, at, width, scale))
             _condition_ticks(ax, conditions)
             better = (directions or {}).get(metric)
             ylabel = METRIC_LABELS.get(metric, metric)

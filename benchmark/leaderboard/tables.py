@@ -31,6 +31,9 @@ COLUMNS: tuple[Column, ...] = (
     Column("rank", "rank", "Position by mean steps, then the compact letters: methods sharing a "
            "letter are not distinguishable at 95 % (paired bootstrap)", "asc"),
     Column("method", "method", "Method name", "asc"),
+    Column("runs", "runs", "Independent training runs scored (seeds): a method with several has "
+           "the runs' variation in every interval; with one, intervals cover episodes only",
+           "desc"),
     Column("steps", "steps", "Mean steps to full coverage (T_max if never), 95 % interval",
            _direction("steps")),
     Column("distance", "distance", "Mean team distance, 95 % interval", _direction("distance")),
@@ -45,6 +48,10 @@ COLUMNS: tuple[Column, ...] = (
     Column("won", "won", "Share of episodes with strictly fewer steps than the reference",
            "desc"),
 )  # fmt: skip
+
+
+def runs_text(n_runs: int) -> str:
+    return f"{n_runs} run{'' if n_runs == 1 else 's'}"
 
 
 @dataclass
@@ -108,6 +115,25 @@ class Table:
                      sorted(self.rows, key=order), key, column.order, self.csv)  # fmt: skip
 
 
+def runs_cell(entry: Entry | None) -> Cell:
+    """How many training runs the method's scores are over, and which seeds."""
+    if entry is None:
+        return Cell("runs", "–")
+    runs = entry.training_runs
+    seeds = [r for r in runs if r is not None]
+    return Cell("runs", runs_text(len(runs)), seeds_text(seeds), sort_value(float(len(runs))))
+
+
+def seeds_text(seeds: list[int]) -> str:
+    """``seeds 0–4`` for consecutive seeds, else ``seeds 2, 10``; empty for none (the default
+    weights): kept short, the column must not crowd the method's name."""
+    if not seeds:
+        return ""
+    if len(seeds) > 2 and seeds == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"seeds {seeds[0]}–{seeds[-1]}"
+    return f"seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}"
+
+
 def ranking_table(
     ranking: Ranking, entries: dict[tuple[str, str], Entry], swatches: dict[str, str],
     reference: str, letters: dict[str, tuple[str, ...]] | None = None,
@@ -120,9 +146,10 @@ def ranking_table(
     for position, rr in enumerate(ranking.rows):
         entry = entries.get((rr.name, ranking.dataset))
         cond = condition(entry, ranking.condition) if entry else None
+        n_runs = len(entry.training_runs) if entry else 0
         if cond is not None:
-            p_comm, episodes = cond.p_comm, cond.episodes
-        cells = []
+            p_comm, episodes = cond.p_comm, cond.episodes // max(n_runs, 1)
+        cells = [runs_cell(entry)]
         for metric in HEADLINE:
             if cond is None or metric not in cond.metrics:
                 cells.append(Cell(metric, "–"))

@@ -15,7 +15,7 @@ from itertools import combinations
 
 import numpy as np
 
-from benchmark.scoring.stats import paired
+from benchmark.scoring.seeds import runs_paired
 
 Pair = frozenset[str]
 
@@ -31,10 +31,11 @@ def distinguishable_pairs(
     higher_is_better: bool,
 ) -> set[Pair]:
     """Every pair of methods whose paired bootstrap interval (over the same (maps, episodes)
-    cells) excludes 0; ``rng_of(a, b)`` gives each comparison's generator (``a < b``)."""
+    cells, each method's training runs resampled too: ``scores`` are (runs, maps, episodes))
+    excludes 0; ``rng_of(a, b)`` gives each comparison's generator (``a < b``)."""
     out: set[Pair] = set()
     for a, b in combinations(sorted(scores), 2):
-        if paired(scores[a], scores[b], rng_of(a, b), higher_is_better).distinguishable:
+        if runs_paired(scores[a], scores[b], rng_of(a, b), higher_is_better).distinguishable:
             out.add(frozenset((a, b)))
     return out
 

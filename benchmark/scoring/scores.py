@@ -5,7 +5,8 @@ Only complete records of the full protocol of a frozen dataset, that pass every 
 is refused with every reason listed. Scores are per submission, dataset and condition: the mean of
 each metric with its stratified bootstrap interval (seeded per submission, condition and
 metric, so the same records always give the same numbers), and the paired difference to the
-reference method (Nearest Frontier) over identical episodes.
+reference method (Nearest Frontier) over identical episodes. A method's several training runs
+(``run_groups``) are scored together, with the runs' variation in every interval (``seeds``).
 """
 
 from __future__ import annotations
@@ -16,19 +17,33 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import ValidationError
 
 from benchmark.dataset import DatasetError
 from benchmark.harness.records import EPISODES_FILE, PROVENANCE_FILE, EpisodeLine, RecordError
 from benchmark.harness.runner import default_options
 from benchmark.harness.verify import RecordCheck, inspect_record
-from benchmark.scoring.stats import Estimate, mean_ci, paired, rank_groups
+from benchmark.scoring.run_groups import RunGroup, group_runs, training_run_problems
+from benchmark.scoring.score_models import (
+    ConditionScores,
+    CoverageCurve,
+    Entry,
+    Interval,
+    MetricScore,
+    PairedScore,
+    Ranking,
+    RankRow,
+    Refusal,
+    RunScores,
+    Scores,
+)
+from benchmark.scoring.seeds import rank_runs, runs_iqm_ci, runs_mean_ci, runs_paired
+from benchmark.scoring.stats import Estimate
 from benchmark.scoring.trust import Digests, missing_provenance, record_problems
 from benchmark.sim.metrics import EpisodeMetrics, step_distances
 from benchmark.sim.trajectory import Trajectory
 from benchmark.validation import format_errors
 
-SCORES_VERSION = 1
 SCORES_FILE = "scores.json"
 REFERENCE = "nearest_frontier"
 RANK_METRIC = "steps"
@@ -73,107 +88,6 @@ METRICS: dict[str, tuple[Callable[[EpisodeMetrics, int], float], bool, str]] = {
 }  # fmt: skip
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class Interval(_Strict):
-    mean: float
-    low: float
-    high: float
-
-
-class PairedScore(_Strict):
-    difference: Interval
-    """Mean of (this method - reference) over identical episodes, with its interval."""
-    relative: float
-    won: float
-    """Share of episodes where this method is strictly better."""
-    tied: float
-    distinguishable: bool
-
-
-class MetricScore(_Strict):
-    estimate: Interval
-    vs_reference: PairedScore | None
-    per_map: list[float]
-    """Mean over each map's episodes, by map index."""
-
-
-class CoverageCurve(_Strict):
-    distance: list[float]
-    mean: list[float]
-    low: list[float]
-    high: list[float]
-
-
-class ConditionScores(_Strict):
-    condition: str
-    p_comm: float
-    episodes: int
-    failed: int
-    metrics: dict[str, MetricScore]
-    coverage_by_distance: CoverageCurve
-
-
-class Entry(_Strict):
-    name: str
-    version: str
-    description: str
-    authors: list[str]
-    paper: str | None
-    code: str | None
-    trained: bool
-    trained_on: str | None
-    """The split its weights for this entry's dataset learned from."""
-    dataset: str
-    split: str
-    record: str
-    """The run folder, relative to the scored root."""
-    code_sha256: str
-    dataset_manifest_sha256: str
-    protocol_version: str
-    package_version: str
-    git_commit: str | None
-    libraries: dict[str, str]
-    finished: str | None
-    conditions: list[ConditionScores]
-
-
-class RankRow(_Strict):
-    rank: int
-    name: str
-    tied_with_previous: bool
-    """Not distinguishable (95 %) from the method ranked just above."""
-    mean: float
-    low: float
-    high: float
-
-
-class Ranking(_Strict):
-    dataset: str
-    condition: str
-    metric: str
-    rows: list[RankRow]
-
-
-class Refusal(_Strict):
-    record: str
-    reasons: list[str]
-
-
-class Scores(_Strict):
-    scores_version: int = SCORES_VERSION
-    package_version: str
-    seed: int
-    reference: str
-    metrics: dict[str, str]
-    """Metric name -> what it means (and which way is better)."""
-    entries: list[Entry]
-    rankings: list[Ranking]
-    refused: list[Refusal]
-
-
 # ------------------------------------------------------------------------------ scoring
 
 
@@ -194,7 +108,16 @@ def _interval(e: Estimate) -> Interval:
     return Interval(mean=e.mean, low=e.low, high=e.high)
 
 
-def _arrays(check: RecordCheck) -> dict[str, dict[str, np.ndarray]]:
+def _arrays(group: RunGroup) -> dict[str, dict[str, np.ndarray]]:
+    """condition -> metric -> float[runs, maps, episodes per map], in canonical order."""
+    per_run = [_run_arrays(check) for check in group.checks]
+    return {
+        condition: {name: np.stack([run[condition][name] for run in per_run]) for name in metrics}
+        for condition, metrics in per_run[0].items()
+    }
+
+
+def _run_arrays(check: RecordCheck) -> dict[str, dict[str, np.ndarray]]:
     """condition -> metric -> float[maps, episodes per map], in canonical order."""
     t_max = check.dataset.rules.t_max
     n_maps = len(check.provenance.options.maps)
@@ -243,6 +166,7 @@ def _refusals(check: RecordCheck) -> list[str]:
             "isolated": False,
             "decision_timeout": full.decision_timeout,
             "memory_mb": full.memory_mb,
+            "training_run": None,  # each run plays the full protocol
         }
     )
     if asked != full:
@@ -256,7 +180,7 @@ def score(root: Path, progress: Callable[[str], None] | None = None) -> Scores:
 
     checks: list[RecordCheck] = []
     refused: list[Refusal] = []
-    seen: dict[tuple[str, str, str], str] = {}
+    seen: dict[tuple[str, str, str, int | None], str] = {}
     digests = Digests()
     for folder in find_records(root):
         rel = _relative(folder, root)
@@ -272,11 +196,13 @@ def score(root: Path, progress: Callable[[str], None] | None = None) -> Scores:
             refused.append(Refusal(record=rel, reasons=[text]))
             continue
         reasons = _refusals(check) + record_problems(check, digests)
+        reasons += training_run_problems(check)
         p = check.provenance
-        ident = (p.submission.name, p.options.dataset, p.options.split)
+        ident = (p.submission.name, p.options.dataset, p.options.split, p.options.training_run)
         if ident in seen:
+            run = "" if ident[3] is None else f" training run {ident[3]}"
             reasons.append(
-                f"a second record of {ident[0]} on {ident[1]} {ident[2]} ({seen[ident]})"
+                f"a second record of {ident[0]} on {ident[1]} {ident[2]}{run} ({seen[ident]})"
             )
         if reasons:
             refused.append(Refusal(record=rel, reasons=reasons))
@@ -284,11 +210,13 @@ def score(root: Path, progress: Callable[[str], None] | None = None) -> Scores:
         seen[ident] = rel
         checks.append(check)
 
+    groups = group_runs(checks)
     arrays = {
-        (c.provenance.submission.name, c.provenance.options.dataset): _arrays(c) for c in checks
+        (g.first.provenance.submission.name, g.first.provenance.options.dataset): _arrays(g)
+        for g in groups
     }
-    entries = [_entry(c, root, arrays) for c in checks]
-    rankings = _rankings(checks, arrays)
+    entries = [_entry(g, root, arrays) for g in groups]
+    rankings = _rankings([g.first for g in groups], arrays)
     return Scores(
         package_version=metadata.version("mre-bench"),
         seed=SEED,
@@ -310,34 +238,50 @@ def _relative(folder: Path, root: Path) -> str:
         return folder.as_posix()
 
 
-def _entry(check: RecordCheck, root: Path, arrays: dict) -> Entry:
+def _metric(name: str, cond: str, metric: str, values: np.ndarray,
+            reference: np.ndarray | None) -> MetricScore:  # fmt: skip
+    """One metric of one condition over the method's runs (``values``: runs, maps, episodes)."""
+    up = METRICS[metric][1]
+    vs = None
+    if reference is not None and name != REFERENCE:
+        pr = runs_paired(values, reference, _rng(name, cond, metric, 1), up)
+        vs = PairedScore(
+            difference=_interval(pr.difference), relative=pr.relative, won=pr.won,
+            tied=pr.tied, distinguishable=pr.distinguishable,
+        )  # fmt: skip
+    n_runs = values.shape[0]
+    return MetricScore(
+        estimate=_interval(runs_mean_ci(values, _rng(name, cond, metric))),
+        vs_reference=vs,
+        per_map=(values[0].mean(axis=1) if n_runs == 1 else values.mean(axis=(0, 2))).tolist(),
+        runs=RunScores(
+            n_runs=n_runs,
+            per_run=[float(run.mean()) for run in values],
+            iqm=_interval(runs_iqm_ci(values, _rng(name, cond, metric, "iqm"))),
+            episodes_only=n_runs == 1,
+        ),
+    )
+
+
+def _entry(group: RunGroup, root: Path, arrays: dict) -> Entry:
+    check = group.first
     p = check.provenance
     name, dataset = p.submission.name, p.options.dataset
     mine = arrays[name, dataset]
     reference = arrays.get((REFERENCE, dataset))
     conditions = []
-    max_distance = max(line.metrics.distance for line in check.lines)
+    # Every run's lines, a map's episodes together (the coverage band's strata).
+    pooled = sorted((line for c in group.checks for line in c.lines), key=lambda line: line.map)
+    max_distance = max(line.metrics.distance for line in pooled)
     for cond in check.dataset.conditions:
         if cond.name not in mine:
             continue
-        lines = [line for line in check.lines if line.condition == cond.name]
-        metrics = {}
-        for metric, (_, up, _) in METRICS.items():
-            values = mine[cond.name][metric]
-            vs = None
-            if reference is not None and name != REFERENCE:
-                pr = paired(
-                    values, reference[cond.name][metric], _rng(name, cond.name, metric, 1), up
-                )
-                vs = PairedScore(
-                    difference=_interval(pr.difference), relative=pr.relative, won=pr.won,
-                    tied=pr.tied, distinguishable=pr.distinguishable,
-                )  # fmt: skip
-            metrics[metric] = MetricScore(
-                estimate=_interval(mean_ci(values, _rng(name, cond.name, metric))),
-                vs_reference=vs,
-                per_map=values.mean(axis=1).tolist(),
-            )
+        lines = [line for line in pooled if line.condition == cond.name]
+        metrics = {
+            metric: _metric(name, cond.name, metric, mine[cond.name][metric],
+                            None if reference is None else reference[cond.name][metric])
+            for metric in METRICS
+        }  # fmt: skip
         conditions.append(
             ConditionScores(
                 condition=cond.name,
@@ -354,6 +298,10 @@ def _entry(check: RecordCheck, root: Path, arrays: dict) -> Entry:
         name=name, version=m.version, description=m.description, authors=list(m.authors),
         paper=m.paper, code=m.code, trained=m.trained, trained_on=m.training_split(dataset),
         dataset=dataset, split=p.options.split, record=_relative(check.folder, root),
+        records=[_relative(c.folder, root) for c in group.checks],
+        training_runs=group.training_runs,
+        set_aside=[f"{_relative(c.folder, root)}: the default weights' record, beside numbered "
+                   "training runs" for c in group.set_aside],
         code_sha256=p.submission.code_sha256, dataset_manifest_sha256=p.dataset.manifest_sha256,
         protocol_version=p.protocol_version, package_version=p.package_version,
         git_commit=last.git_commit, libraries=last.libraries, finished=last.finished,
@@ -371,10 +319,10 @@ def _rankings(checks: Iterable[RecordCheck], arrays: dict) -> list[Ranking]:
         names = [c.provenance.submission.name for c in group]
         for cond in group[0].dataset.conditions:
             scores = {n: arrays[n, dataset][cond.name][RANK_METRIC] for n in names}
-            ranked = rank_groups(names, scores, _rng(dataset, cond.name, "rank"), up)
+            ranked = rank_runs(names, scores, _rng(dataset, cond.name, "rank"), up)
             rows = []
             for rank, name, tied in ranked:
-                est = mean_ci(scores[name], _rng(name, cond.name, RANK_METRIC))
+                est = runs_mean_ci(scores[name], _rng(name, cond.name, RANK_METRIC))
                 rows.append(RankRow(rank=rank, name=name, tied_with_previous=tied,
                                     mean=est.mean, low=est.low, high=est.high))  # fmt: skip
             rankings.append(Ranking(dataset=dataset, condition=cond.name, metric=RANK_METRIC,
