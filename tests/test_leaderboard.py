@@ -8,6 +8,7 @@ import json
 import re
 import shutil
 import xml.etree.ElementTree as ET
+from html import unescape
 from html.parser import HTMLParser
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
@@ -595,6 +596,16 @@ def test_claims_are_measured_from_the_scores(scores: Scores, inputs: tuple[Path,
     assert "No answer: no scored record of dme_drl on floorplan-v1" in text
     rows = list(csv.DictReader((site / "csv" / "claims.csv").open(encoding="utf-8")))
     assert [r["condition"] for r in rows] == ["comm-100", "comm-80", "comm-50", "comm-0"]
+    words = unescape(claim.group(0))
+    assert "dme_drl's answer is one training run: the intervals cover the episodes'" in words
+    # With several runs, the panel says over how many and which seeds.
+    several = [e.model_copy(update={"training_runs": [0, 3]}) if e.name == "dme_drl" else e
+               for e in renamed]  # fmt: skip
+    forged = forged.model_copy(update={"entries": several})
+    text = (
+        build_from_scores(forged, tmp_path / "runs", inputs[1]).parent / "index.html"
+    ).read_text(encoding="utf-8")
+    assert "over 2 training runs (seeds 0, 3): the intervals include the variation" in text
 
 
 def test_every_table_has_its_csv(site: Path, scores: Scores) -> None:

@@ -63,6 +63,20 @@ class ClaimView:
     rows: list[ClaimRow]
     missing: str
     """Why there is no answer (no scored record of the method or of the reference)."""
+    runs: str = ""
+    """Over how many training runs the answer is, in words (one run: episodes' variation only)."""
+
+
+def runs_text(entry: Entry) -> str:
+    """``over 5 training runs (seeds 0, 1, 2, 3, 4): the intervals include the runs'
+    variation``, or what one run's intervals leave out."""
+    runs = [r for r in entry.training_runs if r is not None]
+    if len(runs) > 1:
+        seeds = ", ".join(map(str, runs))
+        return (f"over {len(runs)} training runs (seeds {seeds}): the intervals include the "
+                "variation between runs as well as between episodes")  # fmt: skip
+    return ("one training run: the intervals cover the episodes' variation only, not how much "
+            "another training seed would differ")  # fmt: skip
 
 
 def _row(claim: Claim, entry: Entry, cond_name: str, reference: str) -> ClaimRow | None:
@@ -98,5 +112,7 @@ def claim_views(entries: dict[tuple[str, str], Entry], reference: str) -> list[C
             continue
         rows = [r for c in claim.conditions if (r := _row(claim, entry, c, reference))]
         missing = "" if rows else f"{claim.method} has none of these conditions on {claim.dataset}"
-        views.append(ClaimView(claim, claimed, method_page(claim.method), rows, missing))
+        views.append(
+            ClaimView(claim, claimed, method_page(claim.method), rows, missing, runs_text(entry))
+        )
     return views
