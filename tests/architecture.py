@@ -22,6 +22,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("benchmark.scoring",),
     ("benchmark.leaderboard",),
     ("benchmark.dme_drl",),
+    ("benchmark.mappo",),
     ("benchmark.perf",),
     ("benchmark.cli",),
     ("benchmark.__main__",),
@@ -37,7 +38,7 @@ PUBLIC_INTERFACE = "benchmark.api"
 
 # A bundled learned method may also import its own training package (its policy.py is a thin
 # shell over the code that trains it); contributed submissions may not.
-OWN_METHOD_PACKAGE = {"dme_drl": "benchmark.dme_drl"}
+OWN_METHOD_PACKAGE = {"dme_drl": "benchmark.dme_drl", "mappo": "benchmark.mappo"}
 
 
 def unit_of(module: str) -> str:

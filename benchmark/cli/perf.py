@@ -90,11 +90,13 @@ def _rates_table(ds: Dataset, walk: PolicyFactory, nf: PolicyFactory, quick: boo
     from benchmark.perf.learned import dme_drl_rate
 
     row(dme_drl_rate(PACKAGE_ROOT / "baselines" / "dme_drl", quick))
-    from benchmark.perf.environment import env_rates
+    from benchmark.perf.environment import env_rates, format_rates
 
     env, world = env_rates(quick)
     row(env)
     row(world)
+    for rate in format_rates(quick):  # every observation and action format (docs/env.md)
+        row(rate)
     table.caption = (
         f"ExplorationEnv: {env.per_second / world.per_second:.0%} of the bare simulator's "
         "team-steps/s on the same episodes and moves"

@@ -12,6 +12,7 @@ import typer
 
 from benchmark import PACKAGE_ROOT
 from benchmark.cli.console import err, fail, stdout, styled
+from benchmark.cli.train_mappo import compare_mappo, is_mappo, train_mappo
 
 if TYPE_CHECKING:
     from benchmark.dme_drl.config import TrainingConfig
@@ -61,6 +62,9 @@ def train_command(
     if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
         raise fail(f"--device must be cpu or cuda, not {device!r}")
     track = track_folder(submission, dataset)
+    if is_mappo(track):  # TorchRL's MAPPO (baselines/mappo): benchmark.cli.train_mappo
+        return train_mappo(submission, dataset, track, episodes, seed, out, resume, device,
+                           tensorboard, ship)  # fmt: skip
     name, config = _track_config(submission, dataset, track)
     label = f"{name}-{dataset}" if dataset else name
     folder = out or PACKAGE_ROOT / "training" / f"{label}-seed{seed}"
@@ -166,6 +170,8 @@ def compare_command(
     weights = track_folder(submission, dataset) / WEIGHTS_NAME
     if not weights.is_file():
         raise fail(f"{weights}: missing")
+    if is_mappo(weights.parent):
+        return compare_mappo(weights, dataset, maps, seed)
     with Progress(console=err, transient=True) as bar:
         task = bar.add_task("playing", total=None)
         report = compare(weights, dataset, maps=maps, seed=seed,

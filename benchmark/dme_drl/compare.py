@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from benchmark.dataset import load_dataset
+from benchmark.api.policy import PolicyFactory
+from benchmark.dataset import Dataset, load_dataset
 from benchmark.dme_drl.acting import actor_factory, random_direction_factory
 from benchmark.dme_drl.controller import n_extras
 from benchmark.dme_drl.model import Actor, initialise
@@ -60,9 +61,6 @@ def compare(weights: Path, dataset: str | None = None, maps: int = 20, seed: int
     policy, and compare."""
     meta, trained = load_weights(weights)
     ds = load_dataset(dataset or str(meta["dataset"]))
-    n_train = ds.split_size("train")
-    chosen = sorted({round(i * n_train / maps) for i in range(maps)})
-    keys = [k for k in ds.episode_keys("train") if k.map_index in chosen and k.replicate == 0]
     distance_inputs = bool(meta["distance_inputs"])
     n = int(meta["n_robots"])
     generator = torch.Generator()
@@ -72,11 +70,24 @@ def compare(weights: Path, dataset: str | None = None, maps: int = 20, seed: int
         actor = Actor(n_extras(n, distance_inputs), int(meta["lstm_hidden"]))
         initialise(actor, generator)
         untrained.append(actor.eval())
-    factories = {
-        "trained": actor_factory(trained, distance_inputs),
+    controls = {
         CONTROLS[0]: actor_factory(untrained, distance_inputs),
         CONTROLS[1]: random_direction_factory(distance_inputs),
     }
+    return compare_factories(ds, actor_factory(trained, distance_inputs), controls, maps, seed,
+                             progress)  # fmt: skip
+
+
+def compare_factories(ds: Dataset, trained: PolicyFactory, controls: dict[str, PolicyFactory],
+                      maps: int = 20, seed: int = 0,
+                      progress: Callable[[int, int], None] | None = None) -> Report:  # fmt: skip
+    """Play ``maps`` training maps of ``ds``, spread over the split, with every condition, start
+    and the first frozen replicate, by the trained policy and each control, and compare (any
+    learned method's check: MAPPO's uses it too)."""
+    n_train = ds.split_size("train")
+    chosen = sorted({round(i * n_train / maps) for i in range(maps)})
+    keys = [k for k in ds.episode_keys("train") if k.map_index in chosen and k.replicate == 0]
+    factories = {"trained": trained, **controls}
     steps: dict[str, list[float]] = {name: [] for name in factories}
     distance: dict[str, list[float]] = {name: [] for name in factories}
     total = len(keys) * len(factories)
@@ -104,7 +115,7 @@ def compare(weights: Path, dataset: str | None = None, maps: int = 20, seed: int
             paired(by_map["trained"], by_map[control], rng, higher_is_better=False),
             paired(dist["trained"], dist[control], rng, higher_is_better=False),
         )
-        for control in CONTROLS
+        for control in controls
     ]
     return Report(len(chosen), len(keys), mean_ci(by_map["trained"], rng),
                   mean_ci(dist["trained"], rng), comparisons)  # fmt: skip

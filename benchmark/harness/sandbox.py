@@ -28,8 +28,8 @@ PACKAGE = Path(benchmark.__file__).resolve().parent
 
 # The parts of this package a policy process needs: the public interface (and its deprecated
 # aliases), the policy host itself and the submission loader it calls, and the bundled learned
-# method's package (baselines/dme_drl's policy is a shell over it). Not the simulator, datasets,
-# harness or scoring.
+# methods' packages (baselines/dme_drl's and baselines/mappo's policies are shells over them).
+# Not the simulator, datasets, harness or scoring.
 PACKAGE_PARTS = (
     "__init__.py",
     "validation.py",
@@ -42,6 +42,7 @@ PACKAGE_PARTS = (
     "harness/policy_host.py",
     "harness/submission.py",
     "dme_drl",
+    "mappo",
 )
 
 

@@ -80,3 +80,54 @@ def _time_world(env: ExplorationEnv, moves: list[list[int]]) -> float:
             world.observe(robot)
         world.play([actions[m] for m in row], silent)
     return time.perf_counter() - start
+
+
+FORMAT_EPISODES = 4
+"""Training draws of seeds 0 .. 3 per format (docs/env.md's table)."""
+
+
+def format_rates(quick: bool = False, repeats: int = 3) -> list[Rate]:
+    """Team-steps per second of ``step()`` in every observation and action format, with random
+    actions: uniform moves, or a uniform choice among the open sectors of each robot's
+    ``action_mask``, drawn from one generator outside the timed steps. The same seeds for every
+    format; each the median of ``repeats`` passes (one with ``quick``, over one episode)."""
+    from benchmark.envs.arrays import FORMATS
+    from benchmark.envs.exploration import ACTION_FORMATS
+
+    seeds = range(1 if quick else FORMAT_EPISODES)
+    rates = []
+    for action_format in ACTION_FORMATS:
+        for observation_format in FORMATS:
+            env = ExplorationEnv(DATASET, observation_format=observation_format,
+                                 action_format=action_format)  # fmt: skip
+            _time_random(env, 0, np.random.default_rng(SEED))  # loads the compiled code
+            times, steps = [], 0
+            for _ in range(1 if quick else repeats):
+                rng = np.random.default_rng(SEED)
+                timed = [_time_random(env, seed, rng) for seed in seeds]
+                times.append(sum(t for t, _ in timed))
+                steps = sum(s for _, s in timed)
+            label = f"ExplorationEnv.step, {observation_format} + {action_format}"
+            rates.append(Rate(label, len(seeds), steps, statistics.median(times)))
+    return rates
+
+
+def _time_random(env: ExplorationEnv, seed: int, rng: np.random.Generator) -> tuple[float, int]:
+    """Seconds of the steps of episode ``seed`` under random actions, and how many."""
+    observations, _ = env.reset(seed=seed)
+    agents = env.possible_agents
+    directions = env.action_format == "directions"
+    seconds, played = 0.0, 0
+    while env.agents:
+        if directions:
+            masks = [observations[a]["action_mask"] for a in agents]
+            actions = {a: int(rng.choice(np.flatnonzero(m))) if m.any() else 0
+                       for a, m in zip(agents, masks, strict=True)}  # fmt: skip
+        else:
+            actions = dict(zip(agents, rng.integers(0, len(MOVES), size=len(agents)).tolist(),
+                               strict=True))  # fmt: skip
+        start = time.perf_counter()
+        observations, *_ = env.step(actions)
+        seconds += time.perf_counter() - start
+        played += 1
+    return seconds, played

@@ -1,0 +1,109 @@
+"""``mre-bench train`` and ``train-compare`` for a submission whose ``training.toml`` says
+``algorithm = "mappo"`` (``baselines/mappo``): MAPPO's training with TorchRL (the ``marl``
+extra) and its check. ``benchmark.cli.train`` dispatches here on that field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from benchmark import PACKAGE_ROOT
+from benchmark.cli.console import err, fail, stdout, styled
+
+
+def is_mappo(track: Path) -> bool:
+    """Whether ``track/training.toml`` names MAPPO (read without TorchRL)."""
+    from benchmark.mappo.config import ALGORITHM, read_algorithm
+
+    return read_algorithm(track) == ALGORITHM
+
+
+def train_mappo(submission: Path, dataset: str | None, track: Path, iterations: int | None,
+                seed: int, out: Path | None, resume: bool, device: str, tensorboard: bool,
+                ship: bool) -> None:  # fmt: skip
+    """MAPPO's run (``--episodes`` counts iterations here), its curve, and ``--ship``."""
+    from benchmark.cli.progress import progress_bar
+    from benchmark.cli.train import ship_weights
+    from benchmark.harness.submission import SubmissionError, read_manifest
+    from benchmark.mappo.config import CONFIG_NAME, MappoConfigError, load_config
+    from benchmark.mappo.curves import plot_learning_curve
+    from benchmark.mappo.extra import MissingExtraError
+    from benchmark.mappo.train import LOG_NAME, TrainingError, train
+
+    if device != "cpu" or tensorboard:
+        raise fail(f"{track / CONFIG_NAME}: MAPPO trains on the CPU and logs to log.csv only "
+                   "(no --device cuda, no --tensorboard)")  # fmt: skip
+    try:
+        name = read_manifest(submission).name
+        config = load_config(track)
+    except (SubmissionError, MappoConfigError) as exc:
+        raise fail(str(exc)) from None
+    if dataset and config.dataset != dataset:
+        raise fail(f"{track / CONFIG_NAME}: field 'dataset' is {config.dataset!r}, "
+                   f"but this is the folder of {dataset!r}")  # fmt: skip
+    label = f"{name}-{dataset}" if dataset else name
+    folder = out or PACKAGE_ROOT / "training" / f"{label}-seed{seed}"
+    total = iterations or config.iterations
+    bar = progress_bar(err, "training {task.description}", "team reward {task.fields[reward]}",
+                       "steps {task.fields[steps]}")  # fmt: skip
+    task = bar.add_task(name, total=total, reward="-", steps="-")
+
+    def progress(done: int, all_: int, row: dict) -> None:
+        reward = "-" if row["team_reward"] == "" else f"{row['team_reward']:.1f}"
+        steps = "-" if row["steps"] == "" else f"{row['steps']:.0f}"
+        bar.update(task, completed=done, reward=reward, steps=steps)
+
+    try:
+        with bar:
+            train(config, folder, seed, total, resume, progress)
+    except (MissingExtraError, TrainingError, ValueError) as exc:
+        raise fail(str(exc)) from None
+    except KeyboardInterrupt:
+        err.print(f"interrupted: resume with the same command and --resume --out {folder}")
+        raise typer.Exit(130) from None
+    plot_learning_curve(folder / LOG_NAME, folder / "learning_curve.png")
+    stdout.print(f"training run: {folder} (weights {folder / 'weights.pt'})")
+    if ship:
+        try:
+            digest = ship_weights(submission, folder, dataset)
+        except SubmissionError as exc:
+            raise fail(str(exc)) from None
+        stdout.print(f"shipped into {track}: weights.pt sha256 {digest}")
+
+
+def compare_mappo(weights: Path, dataset: str | None, maps: int, seed: int) -> None:
+    """The trained actor against its untrained weights and random directions; exits 1 if it
+    does not beat both."""
+    from rich.progress import Progress
+    from rich.table import Table
+
+    from benchmark.mappo.compare import compare
+    from benchmark.mappo.weights import WeightsError
+    from benchmark.scoring.stats import Estimate
+
+    try:
+        with Progress(console=err, transient=True) as bar:
+            task = bar.add_task("playing", total=None)
+
+            def progress(done: int, total: int) -> None:
+                bar.update(task, completed=done, total=total)
+
+            report = compare(weights, dataset, maps=maps, seed=seed, progress=progress)
+    except WeightsError as exc:
+        raise fail(str(exc)) from None
+
+    def ci(e: Estimate) -> str:
+        return f"{e.mean:.1f} [{e.low:.1f}, {e.high:.1f}]"
+
+    table = Table(title=f"{report.episodes} training episodes on {report.maps} maps")
+    for column in ("policy", "steps", "distance", "Δsteps trained-control", "trained won"):
+        table.add_column(column)
+    table.add_row("trained", ci(report.trained_steps), ci(report.trained_distance), "", "")
+    for c in report.comparisons:
+        table.add_row(c.control, ci(c.steps), ci(c.distance), ci(c.steps_vs.difference),
+                      f"{c.steps_vs.won:.0%}")  # fmt: skip
+    stdout.print(table)
+    if not report.learned:
+        err.print(styled("bold red", "the trained actor does not beat every control"))
+        raise typer.Exit(1)

@@ -1,0 +1,43 @@
+"""The shipped form of a trained MAPPO: the shared actor's tensors and what rebuilds it, loaded
+with plain PyTorch (``weights_only``: no pickled code)."""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from benchmark.mappo.model import Actor
+
+WEIGHTS_NAME = "weights.pt"
+"""What a training run writes and a submission ships, per track."""
+
+
+class WeightsError(ValueError):
+    """A weights file that is missing or does not hold a MAPPO actor; names the file."""
+
+
+def save_weights(path: Path, actor: Actor, meta: dict[str, Any]) -> None:
+    """``meta`` holds what rebuilds the actor (``hidden``, ``depth``) and where it applies
+    (``dataset``, ``shape``, ``n_robots``, the formats); written atomically."""
+    # Copied to the CPU and made contiguous, so the file is the same whatever device trained it.
+    state = {k: v.detach().cpu().contiguous() for k, v in actor.state_dict().items()}
+    tmp = path.with_suffix(".tmp")
+    torch.save({"meta": dict(meta), "actor": state}, tmp)
+    tmp.replace(path)
+
+
+def load_weights(path: Path) -> tuple[dict[str, Any], Actor]:
+    """The metadata and the actor (in evaluation mode) of a weights file."""
+    if not path.is_file():
+        raise WeightsError(f"{path}: missing")
+    try:
+        blob = torch.load(path, weights_only=True, map_location="cpu")
+        meta, state = blob["meta"], blob["actor"]
+        actor = Actor(torch.zeros_like(state["scale"]), int(meta["hidden"]), int(meta["depth"]))
+        actor.load_state_dict(state)
+    except (RuntimeError, KeyError, TypeError, ValueError, EOFError, pickle.UnpicklingError) as exc:
+        raise WeightsError(f"{path}: not a MAPPO weights file ({exc})") from None
+    return meta, actor.eval()
