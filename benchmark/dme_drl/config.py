@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
-from benchmark.validation import format_errors
+from benchmark.validation import read_toml_model
 
 CONFIG_NAME = "training.toml"
 
@@ -64,11 +63,4 @@ def load_config(folder: Path) -> TrainingConfig:
     path = folder / CONFIG_NAME
     if not path.is_file():
         raise TrainingConfigError(f"{path}: missing; a trainable submission has a {CONFIG_NAME}")
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise TrainingConfigError(f"{path}: not valid TOML: {exc}") from None
-    try:
-        return TrainingConfig.model_validate(raw)
-    except ValidationError as exc:
-        raise TrainingConfigError(format_errors(path, exc)) from None
+    return read_toml_model(path, TrainingConfig, TrainingConfigError)

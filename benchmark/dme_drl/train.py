@@ -16,9 +16,7 @@ on the validation episodes) and ``weights-last.pt``; ``weights.pt`` is then the 
 from __future__ import annotations
 
 import csv
-import json
 import os
-import shutil
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +25,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from benchmark import checkpoints
 from benchmark.api.policy import Action
 from benchmark.dme_drl import selection
 from benchmark.dme_drl.config import TrainingConfig
@@ -39,7 +38,6 @@ from benchmark.dme_drl.weights import WEIGHTS_NAME, save_weights
 from benchmark.envs.exploration import ExplorationEnv
 
 LOG_NAME = "log.csv"
-CHECKPOINT = "checkpoint"
 LOG_FIELDS = ("episode", "map", "condition", "start", "steps", "completed", "coverage",
               "team_reward", "distance", "decisions", "transitions", "updates",
               "actor_loss", "critic_loss")  # fmt: skip
@@ -288,11 +286,8 @@ class Trainer:
     # ------------------------------------------------------------------------------ checkpoints
 
     def save_checkpoint(self) -> None:
-        """Everything a resume needs, written to a new folder that then replaces the old one,
-        so a kill at any moment leaves one whole checkpoint."""
-        tmp = self.out / f"{CHECKPOINT}.tmp"
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
+        """Everything a resume needs (``benchmark.checkpoints``: replaced whole, atomically)."""
+        tmp = checkpoints.fresh_folder(self.out)
         torch.save(
             {"agent": self.agent.state_dict(), "init": self.torch_init.get_state(),
              "noise": self.noise.get_state()},
@@ -304,31 +299,11 @@ class Trainer:
             "seed": self.seed, "config": self.config.model_dump(mode="json"),
             "replay_rng": self.replay_rng.bit_generator.state,
         }  # fmt: skip
-        (tmp / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
-        final = self.out / CHECKPOINT
-        old = self.out / f"{CHECKPOINT}.old"
-        shutil.rmtree(old, ignore_errors=True)
-        if final.exists():
-            final.rename(old)
-        tmp.rename(final)
-        shutil.rmtree(old, ignore_errors=True)
+        checkpoints.commit(self.out, tmp, meta)
 
     def load_checkpoint(self) -> None:
-        folder = self.out / CHECKPOINT
-        if not folder.exists() and (self.out / f"{CHECKPOINT}.old").exists():
-            folder = self.out / f"{CHECKPOINT}.old"  # killed between the two renames
-        meta_path = folder / "meta.json"
-        if not meta_path.is_file():
-            raise TrainingError(f"{self.out}: no checkpoint to resume from")
-        try:
-            meta = json.loads(meta_path.read_text())
-            seed, config = meta["seed"], meta["config"]
-        except (json.JSONDecodeError, KeyError, TypeError) as exc:
-            raise TrainingError(f"{meta_path}: not a checkpoint's metadata ({exc})") from None
-        if seed != self.seed:
-            raise TrainingError(f"{meta_path}: field 'seed' is {seed}, not {self.seed}")
-        if config != self.config.model_dump(mode="json"):
-            raise TrainingError(f"{meta_path}: field 'config' differs from this configuration")
+        mine = self.config.model_dump(mode="json")
+        folder, meta = checkpoints.read(self.out, self.seed, lambda c: c == mine, TrainingError)
         try:
             state = torch.load(folder / "state.pt", weights_only=True)
             self.agent.load_state_dict(state["agent"])

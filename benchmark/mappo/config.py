@@ -6,9 +6,9 @@ import tomllib
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
-from benchmark.validation import format_errors
+from benchmark.validation import read_toml_model
 
 CONFIG_NAME = "training.toml"
 ALGORITHM = "mappo"
@@ -78,11 +78,4 @@ def load_config(folder: Path) -> MappoConfig:
     path = folder / CONFIG_NAME
     if not path.is_file():
         raise MappoConfigError(f"{path}: missing; a trainable submission has a {CONFIG_NAME}")
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise MappoConfigError(f"{path}: not valid TOML: {exc}") from None
-    try:
-        return MappoConfig.model_validate(raw)
-    except ValidationError as exc:
-        raise MappoConfigError(format_errors(path, exc)) from None
+    return read_toml_model(path, MappoConfig, MappoConfigError)

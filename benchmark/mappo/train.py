@@ -19,7 +19,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import shutil
 import time
 import warnings
 from collections.abc import Callable
@@ -29,13 +28,13 @@ from typing import Any
 import numpy as np
 import torch
 
+from benchmark import checkpoints
 from benchmark.mappo.config import MappoConfig
 from benchmark.mappo.extra import require_marl
 from benchmark.mappo.model import Actor, input_scale
 from benchmark.mappo.weights import WEIGHTS_NAME, save_weights
 
 LOG_NAME = "log.csv"
-CHECKPOINT = "checkpoint"
 LOSSES = ("loss_objective", "loss_critic", "loss_entropy", "entropy", "kl_approx",
           "clip_fraction", "explained_variance")  # fmt: skip
 LOG_FIELDS = ("iteration", "frames", "episodes", "completed", "steps", "team_reward",
@@ -162,41 +161,21 @@ class Trainer:
     # ------------------------------------------------------------------------------ checkpoints
 
     def save_checkpoint(self) -> None:
-        """Everything a resume needs, in a new folder that then replaces the old one, so a kill
-        at any moment leaves one whole checkpoint."""
-        tmp = self.out / f"{CHECKPOINT}.tmp"
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
+        """Everything a resume needs (``benchmark.checkpoints``: replaced whole, atomically)."""
+        tmp = checkpoints.fresh_folder(self.out)
         torch.save({"actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
                     "optim": self.optim.state_dict(), "torch_rng": torch.get_rng_state()},
                    tmp / "state.pt")  # fmt: skip
         meta = {"iteration": self.iteration, "frames": self.frames, "seed": self.seed,
                 "config": self.config.model_dump(mode="json"),
                 "episode_rng": self.pz.np_random.bit_generator.state}  # fmt: skip
-        (tmp / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
-        final, old = self.out / CHECKPOINT, self.out / f"{CHECKPOINT}.old"
-        shutil.rmtree(old, ignore_errors=True)
-        if final.exists():
-            final.rename(old)
-        tmp.rename(final)
-        shutil.rmtree(old, ignore_errors=True)
+        checkpoints.commit(self.out, tmp, meta)
 
     def load_checkpoint(self) -> None:
-        folder = self.out / CHECKPOINT
-        if not folder.exists() and (self.out / f"{CHECKPOINT}.old").exists():
-            folder = self.out / f"{CHECKPOINT}.old"  # killed between the two renames
-        meta_path = folder / "meta.json"
-        if not meta_path.is_file():
-            raise TrainingError(f"{self.out}: no checkpoint to resume from")
-        try:
-            meta = json.loads(meta_path.read_text())
-            seed, config = meta["seed"], meta["config"]
-        except (json.JSONDecodeError, KeyError, TypeError) as exc:
-            raise TrainingError(f"{meta_path}: not a checkpoint's metadata ({exc})") from None
-        if seed != self.seed:
-            raise TrainingError(f"{meta_path}: field 'seed' is {seed}, not {self.seed}")
-        if _trajectory_fields(config) != _trajectory_fields(self.config.model_dump(mode="json")):
-            raise TrainingError(f"{meta_path}: field 'config' differs from this configuration")
+        mine = _trajectory_fields(self.config.model_dump(mode="json"))
+        folder, meta = checkpoints.read(
+            self.out, self.seed, lambda c: _trajectory_fields(c) == mine, TrainingError
+        )
         try:
             state = torch.load(folder / "state.pt", weights_only=True)
             self.actor.load_state_dict(state["actor"])

@@ -1,0 +1,55 @@
+"""A training run's checkpoint folder, what DME-DRL's and MAPPO's trainers share: written whole
+into a new folder that then replaces the old one, so a kill at any moment leaves one whole
+checkpoint, and read back with its metadata checked against the run resuming it."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+CHECKPOINT = "checkpoint"
+META = "meta.json"
+
+
+def fresh_folder(out: Path) -> Path:
+    """An empty folder to write the next checkpoint into."""
+    tmp = out / f"{CHECKPOINT}.tmp"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    return tmp
+
+
+def commit(out: Path, tmp: Path, meta: dict[str, Any]) -> None:
+    """Write ``meta`` last, then put ``tmp`` in the checkpoint's place."""
+    (tmp / META).write_text(json.dumps(meta, indent=1) + "\n")
+    final, old = out / CHECKPOINT, out / f"{CHECKPOINT}.old"
+    shutil.rmtree(old, ignore_errors=True)
+    if final.exists():
+        final.rename(old)
+    tmp.rename(final)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def read(out: Path, seed: int, same_config: Callable[[Any], bool],
+         error: type[Exception]) -> tuple[Path, dict[str, Any]]:  # fmt: skip
+    """The checkpoint folder to resume from and its metadata, refusing (``error``, naming the
+    file and field) a missing one, another seed or a configuration ``same_config`` rejects."""
+    folder = out / CHECKPOINT
+    if not folder.exists() and (out / f"{CHECKPOINT}.old").exists():
+        folder = out / f"{CHECKPOINT}.old"  # killed between the two renames
+    meta_path = folder / META
+    if not meta_path.is_file():
+        raise error(f"{out}: no checkpoint to resume from")
+    try:
+        meta = json.loads(meta_path.read_text())
+        found_seed, config = meta["seed"], meta["config"]
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise error(f"{meta_path}: not a checkpoint's metadata ({exc})") from None
+    if found_seed != seed:
+        raise error(f"{meta_path}: field 'seed' is {found_seed}, not {seed}")
+    if not same_config(config):
+        raise error(f"{meta_path}: field 'config' differs from this configuration")
+    return folder, meta
