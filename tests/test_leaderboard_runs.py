@@ -44,6 +44,7 @@ def runs_cells(html: str) -> dict[str, str]:
     return {name: re.sub(r"<[^>]+>", "", text).strip() for name, text in rows}
 
 
+@pytest.mark.slow  # scores and builds a site
 def test_tables_count_each_methods_runs(two_runs: tuple[Path, Scores]) -> None:
     site, _ = two_runs
     cells = runs_cells((site / "index.html").read_text(encoding="utf-8"))
@@ -65,6 +66,7 @@ def test_seeds_are_written_short() -> None:
     assert seeds_text([3]) == "seed 3" and seeds_text([]) == ""
 
 
+@pytest.mark.slow  # scores and builds a site
 def test_the_method_page_names_its_seeds_records_and_per_run_means(
     two_runs: tuple[Path, Scores],
 ) -> None:
@@ -91,6 +93,7 @@ def without_runs(entry: Entry) -> Entry:
     return entry.model_copy(update={"conditions": [bare(c) for c in entry.conditions]})
 
 
+@pytest.mark.slow  # scores and builds a site
 def test_per_condition_figures_mark_each_runs_mean(
     two_runs: tuple[Path, Scores], tmp_path: Path
 ) -> None:

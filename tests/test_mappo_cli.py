@@ -34,9 +34,10 @@ def test_without_torchrl_training_names_the_missing_extra(monkeypatch, tmp_path:
         require_marl()
     result = CliRunner().invoke(app, ["train", str(MAPPO), "--dataset", "usar-v1",
                                       "--out", str(tmp_path / "run")])  # fmt: skip
+    output = " ".join(result.output.split())  # as written, whatever width the console wraps at
     assert result.exit_code == 2
-    assert "needs the 'marl' extra (torchrl is not installed" in result.output
-    assert "pip install -e '.[marl]'" in result.output
+    assert "needs the 'marl' extra (torchrl is not installed" in output
+    assert "pip install -e '.[marl]'" in output
 
 
 def test_a_bad_mappo_config_names_file_and_field(tmp_path: Path) -> None:
@@ -47,7 +48,7 @@ def test_a_bad_mappo_config_names_file_and_field(tmp_path: Path) -> None:
     assert "training.toml" in message and "lr" in message and "batch" in message
     result = CliRunner().invoke(app, ["train", str(MAPPO), "--dataset", "usar-v1",
                                       "--device", "cuda"])  # fmt: skip
-    assert result.exit_code == 2 and "MAPPO trains on the CPU" in result.output
+    assert result.exit_code == 2 and "MAPPO trains on the CPU" in " ".join(result.output.split())
 
 
 def test_the_shipped_config_is_the_runs(tmp_path: Path) -> None:

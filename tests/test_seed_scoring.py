@@ -123,6 +123,7 @@ def two_runs(records: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return two_run_tree(records, tmp_path_factory.mktemp("two-runs"))
 
 
+@pytest.mark.slow  # scores whole records
 def test_two_runs_are_scored_as_one_entry_in_seed_order(two_runs: Path) -> None:
     scores = score(two_runs)
     assert not scores.refused
@@ -158,6 +159,7 @@ def test_two_runs_are_scored_as_one_entry_in_seed_order(two_runs: Path) -> None:
             assert runs.per_run == [cond.metrics["steps"].estimate.mean]
 
 
+@pytest.mark.slow  # scores whole records
 def test_one_run_entries_keep_the_numbers_they_had(records: Path, two_runs: Path) -> None:
     """Every field a one-run entry had before training runs were scored is unchanged by a
     multi-run method beside it, and its estimate is the one-run bootstrap of its record."""
@@ -177,6 +179,7 @@ def test_one_run_entries_keep_the_numbers_they_had(records: Path, two_runs: Path
     assert (got.mean, got.low, got.high) == (expected.mean, expected.low, expected.high)
 
 
+@pytest.mark.slow  # scores whole records
 def test_rankings_take_the_runs_variation_in(two_runs: Path) -> None:
     for ranking in score(two_runs).rankings:
         rows = {r.name: r for r in ranking.rows}
@@ -185,6 +188,7 @@ def test_rankings_take_the_runs_variation_in(two_runs: Path) -> None:
         assert rows[NAME].tied_with_previous and rows["random_walk"].tied_with_previous
 
 
+@pytest.mark.slow  # scores whole records
 def test_the_default_record_beside_numbered_runs_is_set_aside(
     records: Path, two_runs: Path, tmp_path: Path
 ) -> None:
@@ -204,6 +208,7 @@ def test_the_default_record_beside_numbered_runs_is_set_aside(
     ]
 
 
+@pytest.mark.slow  # scores whole records
 def test_undeclared_and_repeated_training_runs_are_refused(
     records: Path, two_runs: Path, tmp_path: Path
 ) -> None:
