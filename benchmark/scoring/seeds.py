@@ -24,11 +24,9 @@ runs within tasks and has no episode level, and it would add nine packages to th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from benchmark.scoring.stats import N_BOOTSTRAP, Estimate, bootstrap_means, mean_ci, paired
+from benchmark.scoring.stats import N_BOOTSTRAP, Estimate, Paired, bootstrap_means, mean_ci, paired
 
 
 def _check(scores: np.ndarray, name: str = "scores") -> np.ndarray:
@@ -128,26 +126,6 @@ def runs_iqm_ci(
     return _interval(float(iqm(a)), boots, alpha)
 
 
-@dataclass(frozen=True, slots=True)
-class RunsPaired:
-    """A method against a reference over identical episodes, each with its runs."""
-
-    difference: Estimate
-    """Mean of (method - reference), both over their runs, with its two-way interval."""
-    relative: float
-    """Mean difference over the reference's mean."""
-    won: float
-    """Share of (method run, reference run, episode) triples where the method is strictly
-    better."""
-    tied: float
-    """Share of those triples with equal scores."""
-
-    @property
-    def distinguishable(self) -> bool:
-        """The interval of the difference excludes zero."""
-        return self.difference.low > 0 or self.difference.high < 0
-
-
 def runs_paired(
     method: np.ndarray,
     reference: np.ndarray,
@@ -155,17 +133,17 @@ def runs_paired(
     higher_is_better: bool,
     alpha: float = 0.05,
     n_boot: int = N_BOOTSTRAP,
-) -> RunsPaired:
+) -> Paired:
     """Paired by episode: both arrays hold the same episodes in the same (maps, episodes) cells,
     each with its own runs. Each resample draws the episodes once for both methods (the pairing)
     and each method's runs apart; with one run each, exactly
-    :func:`benchmark.scoring.stats.paired`."""
+    :func:`benchmark.scoring.stats.paired`. With several, ``won`` and ``tied`` are shares of
+    (method run, reference run, episode) triples."""
     a, b = _check(method, "method"), _check(reference, "reference")
     if a.shape[1:] != b.shape[1:]:
         raise ValueError(f"paired scores need the same episodes, got {a.shape} and {b.shape}")
     if a.shape[0] == b.shape[0] == 1:
-        one = paired(a[0], b[0], rng, higher_is_better, alpha, n_boot)
-        return RunsPaired(one.difference, one.relative, one.won, one.tied)
+        return paired(a[0], b[0], rng, higher_is_better, alpha, n_boot)
     episodes = _episode_picks(a, rng, n_boot)
     runs_a = _run_picks(a.shape[0], rng, n_boot)
     runs_b = _run_picks(b.shape[0], rng, n_boot)
@@ -176,7 +154,7 @@ def runs_paired(
     better = d > 0 if higher_is_better else d < 0
     ref_mean = float(b.mean())
     point = float(a.mean() - b.mean())
-    return RunsPaired(
+    return Paired(
         difference=_interval(point, boots, alpha),
         relative=point / ref_mean if ref_mean else float("nan"),
         won=float(better.mean()),
