@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import re
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -15,7 +16,9 @@ from benchmark.cli.console import err, fail, stdout, styled
 from benchmark.cli.train_mappo import compare_mappo, is_mappo, train_mappo
 
 if TYPE_CHECKING:
+    from benchmark.dme_drl.compare import Report
     from benchmark.dme_drl.config import TrainingConfig
+    from benchmark.scoring.stats import Estimate
 
 SHIPPED_LOG = "training/log.csv"
 SHIPPED_CURVE = "training/learning_curve.png"
@@ -160,18 +163,24 @@ def compare_command(
 ) -> None:
     """The trained actor against the same network untrained and random directions, on training
     maps, with 95% paired intervals; exits 1 if it does not beat both."""
-    from rich.progress import Progress
-    from rich.table import Table
-
     from benchmark.dme_drl.compare import compare
     from benchmark.dme_drl.train import WEIGHTS_NAME
-    from benchmark.scoring.stats import Estimate
 
     weights = track_folder(submission, dataset) / WEIGHTS_NAME
     if not weights.is_file():
         raise fail(f"{weights}: missing")
     if is_mappo(weights.parent):
         return compare_mappo(weights, dataset, maps, seed)
+    show_comparison(compare, weights, dataset, maps, seed)
+
+
+def show_comparison(compare: Callable[..., Report], weights: Path, dataset: str | None,
+                    maps: int, seed: int) -> None:  # fmt: skip
+    """Play ``compare`` (DME-DRL's or MAPPO's: the same report) with a progress bar, print its
+    table, and exit 1 if the trained actor does not beat every control."""
+    from rich.progress import Progress
+    from rich.table import Table
+
     with Progress(console=err, transient=True) as bar:
         task = bar.add_task("playing", total=None)
         report = compare(weights, dataset, maps=maps, seed=seed,

@@ -9,7 +9,7 @@ from pathlib import Path
 import typer
 
 from benchmark import PACKAGE_ROOT
-from benchmark.cli.console import err, fail, stdout, styled
+from benchmark.cli.console import err, fail, stdout
 
 
 def is_mappo(track: Path) -> bool:
@@ -75,35 +75,11 @@ def train_mappo(submission: Path, dataset: str | None, track: Path, iterations: 
 def compare_mappo(weights: Path, dataset: str | None, maps: int, seed: int) -> None:
     """The trained actor against its untrained weights and random directions; exits 1 if it
     does not beat both."""
-    from rich.progress import Progress
-    from rich.table import Table
-
+    from benchmark.cli.train import show_comparison
     from benchmark.mappo.compare import compare
     from benchmark.mappo.weights import WeightsError
-    from benchmark.scoring.stats import Estimate
 
     try:
-        with Progress(console=err, transient=True) as bar:
-            task = bar.add_task("playing", total=None)
-
-            def progress(done: int, total: int) -> None:
-                bar.update(task, completed=done, total=total)
-
-            report = compare(weights, dataset, maps=maps, seed=seed, progress=progress)
+        show_comparison(compare, weights, dataset, maps, seed)
     except WeightsError as exc:
         raise fail(str(exc)) from None
-
-    def ci(e: Estimate) -> str:
-        return f"{e.mean:.1f} [{e.low:.1f}, {e.high:.1f}]"
-
-    table = Table(title=f"{report.episodes} training episodes on {report.maps} maps")
-    for column in ("policy", "steps", "distance", "Δsteps trained-control", "trained won"):
-        table.add_column(column)
-    table.add_row("trained", ci(report.trained_steps), ci(report.trained_distance), "", "")
-    for c in report.comparisons:
-        table.add_row(c.control, ci(c.steps), ci(c.distance), ci(c.steps_vs.difference),
-                      f"{c.steps_vs.won:.0%}")  # fmt: skip
-    stdout.print(table)
-    if not report.learned:
-        err.print(styled("bold red", "the trained actor does not beat every control"))
-        raise typer.Exit(1)
