@@ -20,9 +20,6 @@ if TYPE_CHECKING:
     from benchmark.dme_drl.config import TrainingConfig
     from benchmark.scoring.stats import Estimate
 
-SHIPPED_LOG = "training/log.csv"
-SHIPPED_CURVE = "training/learning_curve.png"
-
 
 DATASET_HELP = (
     "The track, for a submission that trains per dataset: its DATASET/ folder holds "
@@ -77,10 +74,10 @@ def train_command(
     stdout.print(f"training run: {folder} (weights {folder / WEIGHTS_NAME})")
     if ship:
         try:
-            digest = ship_weights(submission, folder, dataset)
+            digest, shipped = ship_weights(submission, folder, dataset, seed)
         except SubmissionError as exc:
             raise fail(str(exc)) from None
-        stdout.print(f"shipped into {track}: {WEIGHTS_NAME} sha256 {digest}")
+        stdout.print(f"shipped into {submission}: {', '.join(shipped)} sha256 {digest}")
 
 
 def _track_config(submission: Path, dataset: str | None, track: Path) -> tuple[str, TrainingConfig]:
@@ -133,26 +130,58 @@ def _train_with_bar(
         raise typer.Exit(130) from None
 
 
-def ship_weights(submission: Path, run: Path, dataset: str | None = None) -> str:
-    """Copy a run's weights, log and curve into the submission (its DATASET/ folder, for a track),
-    and set the weights' sha256 in its manifest (whose ``files`` must already list them)."""
+def ship_weights(
+    submission: Path, run: Path, dataset: str | None = None, seed: int = 0
+) -> tuple[str, list[str]]:
+    """Copy a run's weights, log and curve (and checkpoint selection, if any) into the
+    submission, and set the weights' sha256 in its manifest, whose ``files`` must list them.
+
+    Where ``files`` lists ``TRACK/run-S/weights.pt`` for the run's seed S, the run ships as
+    training run S: weights to ``run-S/``, documentation to ``training/run-S/``; the lowest such
+    run is also the track's default (``TRACK/weights.pt``, ``training/``), if that is listed.
+    Otherwise the run ships as the default weights. Returns the weights' sha256 and the paths
+    (inside the submission) it wrote them to.
+    """
+    from benchmark.dme_drl.acting import run_folder
+    from benchmark.dme_drl.selection import SELECTION_NAME
     from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME
     from benchmark.harness.submission import MANIFEST_NAME, SubmissionError
 
     track = track_folder(submission, dataset)
-    rel = f"{dataset}/{WEIGHTS_NAME}" if dataset else WEIGHTS_NAME
+    prefix = f"{dataset}/" if dataset else ""
     manifest = submission / MANIFEST_NAME
     text = manifest.read_text(encoding="utf-8")
-    line = re.compile(rf'^("?{re.escape(rel)}"?\s*=\s*)"[0-9a-f]*"', re.MULTILINE)
-    if not line.search(text):
-        raise SubmissionError(f"{manifest}: field 'files' has no {rel!r} entry to update")
-    (track / SHIPPED_LOG).parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(run / WEIGHTS_NAME, track / WEIGHTS_NAME)
-    shutil.copyfile(run / LOG_NAME, track / SHIPPED_LOG)
-    shutil.copyfile(run / "learning_curve.png", track / SHIPPED_CURVE)
-    digest = hashlib.sha256((track / WEIGHTS_NAME).read_bytes()).hexdigest()
-    manifest.write_text(line.sub(rf'\g<1>"{digest}"', text), encoding="utf-8")
-    return digest
+
+    def entry(rel: str) -> re.Pattern[str]:
+        return re.compile(rf'^("?{re.escape(rel)}"?\s*=\s*)"[0-9a-f]*"', re.MULTILINE)
+
+    listed_runs = sorted(int(m) for m in re.findall(
+        rf'^"?{re.escape(prefix)}run-(\d+)/{re.escape(WEIGHTS_NAME)}"?\s*=', text, re.MULTILINE
+    ))  # fmt: skip
+    # (weights inside the track, its documentation folder), each to receive this run
+    targets: list[tuple[str, str]] = []
+    if seed in listed_runs:
+        targets.append((run_folder(seed), f"training/run-{seed}"))
+    if seed not in listed_runs or (
+        seed == listed_runs[0] and entry(prefix + WEIGHTS_NAME).search(text)
+    ):
+        targets.append((WEIGHTS_NAME, "training"))
+    for weights, _docs in targets:
+        if not entry(prefix + weights).search(text):
+            raise SubmissionError(
+                f"{manifest}: field 'files' has no {prefix + weights!r} entry to update"
+            )
+    digest = hashlib.sha256((run / WEIGHTS_NAME).read_bytes()).hexdigest()
+    for weights, docs in targets:
+        (track / weights).parent.mkdir(parents=True, exist_ok=True)
+        (track / docs).mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(run / WEIGHTS_NAME, track / weights)
+        for name in (LOG_NAME, "learning_curve.png", SELECTION_NAME):
+            if (run / name).is_file():
+                shutil.copyfile(run / name, track / docs / name)
+        text = entry(prefix + weights).sub(rf'\g<1>"{digest}"', text)
+    manifest.write_text(text, encoding="utf-8")
+    return digest, [prefix + weights for weights, _ in targets]
 
 
 def compare_command(

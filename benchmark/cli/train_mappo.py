@@ -66,10 +66,10 @@ def train_mappo(submission: Path, dataset: str | None, track: Path, iterations: 
     stdout.print(f"training run: {folder} (weights {folder / 'weights.pt'})")
     if ship:
         try:
-            digest = ship_weights(submission, folder, dataset)
+            digest, shipped = ship_weights(submission, folder, dataset, seed)
         except SubmissionError as exc:
             raise fail(str(exc)) from None
-        stdout.print(f"shipped into {track}: weights.pt sha256 {digest}")
+        stdout.print(f"shipped into {submission}: {', '.join(shipped)} sha256 {digest}")
 
 
 def compare_mappo(weights: Path, dataset: str | None, maps: int, seed: int) -> None:

@@ -17,6 +17,7 @@ import os
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from benchmark import PACKAGE_ROOT
 from benchmark.dataset.base import DatasetError
@@ -82,15 +83,14 @@ def heldout_spec(track: DatasetSpec, round_: int, seed: int) -> DatasetSpec:
         generator = g.model_copy(update={"seed": seed, "parts": parts})
     else:
         generator = g.model_copy(update={"seed": seed, "n_train": 0})
-    return DatasetSpec(
-        **{name: getattr(track, name) for name in DatasetSpec.model_fields}
-        | {
-            "id": heldout_id(track.id, round_),
-            "version": round_,
-            "description": f"held-out test maps of {track.id}, round {round_}",
-            "generator": generator,
-        }
-    )
+    fields: dict[str, Any] = {name: getattr(track, name) for name in DatasetSpec.model_fields}
+    fields |= {
+        "id": heldout_id(track.id, round_),
+        "version": round_,
+        "description": f"held-out test maps of {track.id}, round {round_}",
+        "generator": generator,
+    }
+    return DatasetSpec(**fields)
 
 
 def _outside_repository(out_root: Path) -> None:
