@@ -21,6 +21,7 @@ from benchmark.cli.perf import perf_command
 from benchmark.cli.run import run
 from benchmark.cli.score import score
 from benchmark.cli.train import compare_command, train_command
+from benchmark.cli.train_runs import train_runs_command
 from benchmark.cli.verify import verify
 
 app = typer.Typer(
@@ -33,6 +34,7 @@ app.command(name="check")(check_command)
 app.add_typer(env_app, name="env", help="The PettingZoo environment: its rewards' returns.")
 app.command(name="train")(train_command)
 app.command(name="train-compare")(compare_command)
+app.command(name="train-runs")(train_runs_command)
 app.add_typer(leaderboard_app, name="leaderboard", help="Build the static leaderboard site.")
 app.add_typer(
     heldout_app,

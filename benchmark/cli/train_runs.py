@@ -1,0 +1,73 @@
+"""``mre-bench train-runs``: several DME-DRL training runs side by side, as a table and a figure."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from benchmark.cli.console import fail, stdout
+
+
+def train_runs_command(
+    runs: Annotated[
+        list[Path],
+        typer.Argument(help="Training run folders (log.csv, and selection.csv if it selected)."),
+    ],
+    label: Annotated[
+        list[str] | None, typer.Option(help="A name per run, in order (default: folder names).")
+    ] = None,
+    figure: Annotated[
+        Path | None, typer.Option(help="Also draw the runs here (.png or .svg).")
+    ] = None,
+    window: Annotated[int, typer.Option(min=1, help="Episodes per row of mean losses.")] = 100,
+    warmup: Annotated[
+        int | None, typer.Option(help="Mark the end of the warm-up at this episode.")
+    ] = None,
+) -> None:
+    """Compare training runs (seeds, or variants of a configuration): per run the validation
+    steps of the selected and the last checkpoint, and the mean training steps, critic and
+    actor loss over each window of episodes."""
+    from rich.table import Table
+
+    from benchmark.dme_drl.run_plots import RunFolderError, plot_runs, summarise
+    from benchmark.dme_drl.selection import SelectionError
+
+    names = list(label or [])
+    if names and len(names) != len(runs):
+        raise fail(f"--label given {len(names)} times for {len(runs)} runs; give one per run")
+    names = names or [r.name for r in runs]
+    if figure is not None and figure.suffix.lower() not in (".png", ".svg"):
+        raise fail(f"--figure {figure}: write a .png or a .svg")
+    try:
+        summaries = [summarise(r, n, window) for r, n in zip(runs, names, strict=True)]
+        if figure is not None:
+            plot_runs(runs, names, figure, warmup)
+    except (RunFolderError, SelectionError) as exc:
+        raise fail(str(exc)) from None
+
+    table = Table(title="validation mean steps (an episode not completed counts T_max)")
+    for column in ("run", "episodes", "selected", "its steps", "last", "its steps", "last/sel."):
+        table.add_column(column)
+    for s in summaries:
+        sel, last = s.selected, s.last
+        if sel is None or last is None:
+            table.add_row(s.label, str(s.episodes), "no selection", "", "", "", "")
+            continue
+        ratio = f"{last.steps / sel.steps:.3f}"
+        table.add_row(s.label, str(s.episodes), str(sel.episode), f"{sel.steps:.1f}",
+                      str(last.episode), f"{last.steps:.1f}", ratio)  # fmt: skip
+    stdout.print(table)
+    for quantity in ("steps", "critic_loss", "actor_loss"):
+        rows = Table(title=f"mean {quantity.replace('_', ' ')} per {window} training episodes")
+        rows.add_column("run")
+        width = max(len(getattr(s, quantity)) for s in summaries)
+        for k in range(width):
+            rows.add_column(f"{k * window}-{(k + 1) * window - 1}")
+        for s in summaries:
+            values = getattr(s, quantity)
+            rows.add_row(s.label, *(f"{v:.2f}" if v == v else "-" for v in values))
+        stdout.print(rows)
+    if figure is not None:
+        stdout.print(f"figure written to {figure}", highlight=False)
