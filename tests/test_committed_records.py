@@ -7,6 +7,7 @@ submissions/<name>/runs/<dataset>-test`), never edited.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -22,8 +23,13 @@ def test_every_bundled_baseline_has_a_full_test_record() -> None:
     baselines = sorted(
         p.parent.name for p in (PACKAGE_ROOT / "baselines").glob("*/submission.toml")
     )
-    recorded = {p.parents[1].name for p in RECORDS if p.name == "usar-v1-test"}
+    recorded = {p.parents[1].name for p in RECORDS if _full_record_of(p, "usar-v1")}
     assert set(baselines) <= recorded, f"no usar-v1 test record for {set(baselines) - recorded}"
+
+
+def _full_record_of(record: Path, dataset: str) -> bool:
+    """A test record of the dataset: of the default weights, or of training run K (-runK)."""
+    return re.fullmatch(rf"{re.escape(dataset)}-test(-run\d+)?", record.name) is not None
 
 
 def test_every_baseline_meant_for_floorplan_has_a_full_floorplan_record() -> None:
@@ -35,7 +41,7 @@ def test_every_baseline_meant_for_floorplan_has_a_full_floorplan_record() -> Non
         for p in (PACKAGE_ROOT / "baselines").glob("*/submission.toml")
         if read_manifest(p.parent).meant_for("floorplan-v1")
     }
-    recorded = {p.parents[1].name for p in RECORDS if p.name == "floorplan-v1-test"}
+    recorded = {p.parents[1].name for p in RECORDS if _full_record_of(p, "floorplan-v1")}
     assert meant <= recorded, f"no floorplan-v1 test record for {meant - recorded}"
 
 

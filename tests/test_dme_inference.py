@@ -12,12 +12,13 @@ import torch
 
 from benchmark.api.policy import RobotContext
 from benchmark.dataset import load_dataset
-from benchmark.dme_drl.acting import DMERobot
+from benchmark.dme_drl.acting import DMERobot, track_weights
 from benchmark.dme_drl.controller import n_extras
 from benchmark.dme_drl.features import HISTORY, DecisionInputs
 from benchmark.dme_drl.inference import CachedChooser, NumpyActor, reference_direction
 from benchmark.dme_drl.model import Actor, decision_logits, initialise
 from benchmark.dme_drl.weights import load_weights
+from benchmark.harness.submission import read_manifest
 from benchmark.sim.episode import run_episode
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,7 +54,10 @@ def test_cached_decisions_and_logits_are_the_forward_pass_s_on_real_observations
     """Each shipped actor plays test episodes by the reference forward pass; at every decision
     the cached chooser (its own cache, fed the same inputs in turn) gives the same logits to
     float32 rounding and the same direction, and computes only the frame that is new."""
-    meta, actors = load_weights(ROOT / "baselines" / "dme_drl" / dataset / "weights.pt")
+    folder = ROOT / "baselines" / "dme_drl"
+    table = read_manifest(folder).trained_on
+    assert isinstance(table, dict)
+    meta, actors = load_weights(track_weights(folder, table, dataset))
     fast = [NumpyActor.from_actor(a) for a in actors]
     ds = load_dataset(dataset)
     seen = {"decisions": 0, "frames computed": 0}

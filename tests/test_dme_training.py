@@ -20,11 +20,14 @@ from benchmark.dme_drl.compare import compare
 from benchmark.dme_drl.config import TrainingConfig, TrainingConfigError, load_config
 from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME, Trainer, TrainingError, train
 from benchmark.dme_drl.weights import WeightsError, load_weights
-from benchmark.harness.submission import load_submission
+from benchmark.harness.submission import load_submission, read_manifest
 from benchmark.sim.episode import run_episode
 from benchmark.sim.metrics import episode_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
+DME = ROOT / "baselines" / "dme_drl"
+TRACKS = sorted(p.parent.name for p in DME.glob("*/training.toml"))
+"""The folders of DME-DRL's tracks, each with its training.toml."""
 SMALL = TrainingConfig(
     episodes=4, warmup_episodes=1, batch_size=8, replay_capacity=300, update_every=2,
     lstm_hidden=16, critic_hidden=32, checkpoint_every=1,
@@ -34,6 +37,13 @@ SMALL = TrainingConfig(
 def _unwrapped(output: str) -> str:
     """Console output with rich's line wrapping undone."""
     return " ".join(output.split())
+
+
+def usar_track(submission: Path) -> str:
+    """The track folder whose weights the submission plays on usar-v1."""
+    table = read_manifest(submission).trained_on
+    assert isinstance(table, dict)
+    return table["usar-v1"].split("/")[0]
 
 
 def _digest(path: Path) -> str:
@@ -99,21 +109,21 @@ def test_smoke_a_few_episodes_of_training_then_evaluation_as_a_submission(tmp_pa
     """Train briefly, ship the weights into a copy of the baseline, run and compare it."""
     train(SMALL, tmp_path / "run", seed=0, episodes=3)
     sub = tmp_path / "dme_drl"
-    shutil.copytree(ROOT / "baselines" / "dme_drl", sub,
-                    ignore=shutil.ignore_patterns("training", "__pycache__"))  # fmt: skip
-    track = sub / "usar-v1"
+    shutil.copytree(DME, sub, ignore=shutil.ignore_patterns("training", "__pycache__"))
+    name = usar_track(sub)  # the track whose weights usar-v1 plays
+    track = sub / name
     (track / "training.toml").write_text(
-        "episodes = 2\nwarmup_episodes = 1\nbatch_size = 8\nupdate_every = 2\n"
-        "lstm_hidden = 16\ncritic_hidden = 32\n"
+        f"dataset = '{name}'\nepisodes = 2\nwarmup_episodes = 1\nbatch_size = 8\n"
+        "update_every = 2\nlstm_hidden = 16\ncritic_hidden = 32\n"
     )
-    result = CliRunner().invoke(app, ["train", str(sub), "--dataset", "usar-v1", "--seed", "0",
+    result = CliRunner().invoke(app, ["train", str(sub), "--dataset", name, "--seed", "0",
                                       "--out", str(tmp_path / "cli"), "--ship"])  # fmt: skip
     assert result.exit_code == 0, result.output
     assert (tmp_path / "cli" / "learning_curve.png").stat().st_size > 0
     shipped_log = (track / "training" / "log.csv").read_bytes()
     assert shipped_log == (tmp_path / "cli" / LOG_NAME).read_bytes()
     shipped = load_submission(sub)  # the manifest's sha256 was updated, or this would fail
-    assert shipped.manifest.files[f"usar-v1/{WEIGHTS_NAME}"] == _digest(track / WEIGHTS_NAME)
+    assert shipped.manifest.files[f"{name}/{WEIGHTS_NAME}"] == _digest(track / WEIGHTS_NAME)
     _, actors = load_weights(track / WEIGHTS_NAME)
     ds = load_dataset("usar-v1")
     key = ds.episode_keys("test")[0]
@@ -129,7 +139,7 @@ def test_smoke_a_few_episodes_of_training_then_evaluation_as_a_submission(tmp_pa
 
 def test_the_shipped_policy_plays_the_shipped_weights(tmp_path: Path) -> None:
     """The evaluation loads the trained weights (the original's never loaded a checkpoint)."""
-    folder = ROOT / "baselines" / "dme_drl"
+    folder = DME
     sub = load_submission(folder)
     ds = load_dataset("usar-v1")
     key = ds.episode_keys("test")[5]
@@ -137,15 +147,17 @@ def test_the_shipped_policy_plays_the_shipped_weights(tmp_path: Path) -> None:
     # The same code with other weights decides otherwise.
     copy = tmp_path / "dme_drl"
     shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("__pycache__"))
-    weights = copy / "usar-v1" / WEIGHTS_NAME
+    weights = copy / usar_track(copy) / WEIGHTS_NAME
     blob = torch.load(weights, weights_only=True)
     for state in blob["actors"]:
         for name in state:
             state[name] = torch.zeros_like(state[name]) if "head" in name else state[name]
     torch.save(blob, weights)
     text = (copy / "submission.toml").read_text()
-    old = sub.manifest.files[f"usar-v1/{WEIGHTS_NAME}"]
-    (copy / "submission.toml").write_text(text.replace(old, _digest(weights)))
+    entry = f"{usar_track(copy)}/{WEIGHTS_NAME}"
+    line = f'"{entry}" = "{sub.manifest.files[entry]}"'
+    assert line in text
+    (copy / "submission.toml").write_text(text.replace(line, f'"{entry}" = "{_digest(weights)}"'))
     other = load_submission(copy)
     assert run_episode(other.factory, ds.episode(key)).trajectory.digest() != shipped
 
@@ -184,7 +196,7 @@ def test_train_command_errors_are_clear_and_exit_non_zero(tmp_path: Path) -> Non
     result = runner.invoke(app, ["train", str(ROOT / "baselines" / "dme_drl"),
                                  "--out", str(tmp_path / "z")])  # fmt: skip
     assert result.exit_code == 2
-    assert "--dataset floorplan-v1 or usar-v1" in _unwrapped(result.output)
+    assert f"--dataset {' or '.join(TRACKS)}" in _unwrapped(result.output)
     result = runner.invoke(app, ["train", str(ROOT / "baselines" / "dme_drl"), "--dataset",
                                  "large-v1", "--out", str(tmp_path / "z")])  # fmt: skip
     assert result.exit_code == 2
@@ -201,8 +213,9 @@ def test_training_configuration_errors_name_the_file_and_field(tmp_path: Path) -
     (tmp_path / "training.toml").write_text("split = 'test'\n")
     with pytest.raises(TrainingConfigError, match="field 'split'"):
         load_config(tmp_path)
-    for track in ("usar-v1", "floorplan-v1"):
-        assert load_config(ROOT / "baselines" / "dme_drl" / track).dataset == track
+    assert len(TRACKS) >= 2
+    for track in TRACKS:
+        assert load_config(DME / track).dataset == track
 
 
 @pytest.mark.slow

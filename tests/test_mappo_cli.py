@@ -22,7 +22,8 @@ MAPPO = PACKAGE_ROOT / "baselines" / "mappo"
 
 def test_the_dispatch_reads_the_algorithm_field(tmp_path: Path) -> None:
     assert is_mappo(MAPPO / "usar-v1")
-    assert not is_mappo(PACKAGE_ROOT / "baselines" / "dme_drl" / "usar-v1")
+    (dme_track,) = list((PACKAGE_ROOT / "baselines" / "dme_drl").glob("usar-*/training.toml"))
+    assert not is_mappo(dme_track.parent)
     assert not is_mappo(tmp_path)  # no training.toml: the DME-DRL path reports it
     (tmp_path / "training.toml").write_text("algorithm = [")
     assert not is_mappo(tmp_path)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -192,20 +193,31 @@ def test_an_isolated_run_tells_its_robots_the_training_run(tmp_path: Path) -> No
 
 # ------------------------------------------------------------------------------ DME-DRL
 
+_DME_TABLE = read_manifest(PACKAGE_ROOT / "baselines" / "dme_drl").trained_on
+assert isinstance(_DME_TABLE, dict)
+DME_USAR_TRACK = _DME_TABLE["usar-v1"].split("/")[0]
+"""The track folder whose weights DME-DRL plays on usar-v1."""
+
 
 def dme_copy(where: Path, runs: list[int], listed: list[int]) -> Path:
-    """baselines/dme_drl with ``runs`` of usar-v1 declared, a copy of its weights as each, and
-    the weights of ``listed`` runs under ``[files]``."""
+    """baselines/dme_drl with ``runs`` of usar-v1 declared (in place of any it declares), a copy
+    of its default usar-v1 weights as each, and the weights of ``listed`` runs under
+    ``[files]``."""
     folder = Path(shutil.copytree(PACKAGE_ROOT / "baselines" / "dme_drl", where / "dme_drl"))
-    weights = folder / "usar-v1" / "weights.pt"
+    track = DME_USAR_TRACK
+    weights = folder / track / "weights.pt"
     digest = hashlib.sha256(weights.read_bytes()).hexdigest()
     text = (folder / "submission.toml").read_text()
     head, _, files = text.partition("[files]\n")
+    head = re.sub(r"^training_runs = .*\n", "", head, flags=re.M)
     head = head.replace("[trained_on]", f'training_runs = {{"usar-v1" = {runs}}}\n\n[trained_on]')
+    files = "".join(f"{line}\n" for line in files.splitlines() if "/run-" not in line)
+    for shipped in (folder / track).glob("run-*"):
+        shutil.rmtree(shipped)
     for run in runs:
-        (folder / "usar-v1" / f"run-{run}").mkdir()
-        shutil.copy(weights, folder / "usar-v1" / f"run-{run}" / "weights.pt")
-    files += "".join(f'"usar-v1/run-{run}/weights.pt" = "{digest}"\n' for run in listed)
+        (folder / track / f"run-{run}").mkdir()
+        shutil.copy(weights, folder / track / f"run-{run}" / "weights.pt")
+    files += "".join(f'"{track}/run-{run}/weights.pt" = "{digest}"\n' for run in listed)
     (folder / "submission.toml").write_text(f"{head}[files]\n{files}")
     return folder
 
@@ -228,7 +240,7 @@ def test_dme_drl_takes_each_runs_weights_from_its_track(tmp_path: Path) -> None:
     read_manifest(folder)
     factory = shipped_factory(folder)
     assert factory(context(3)) is not None and factory(context(None)) is not None
-    (folder / "usar-v1" / "run-4" / "weights.pt").unlink()
+    (folder / DME_USAR_TRACK / "run-4" / "weights.pt").unlink()
     with pytest.raises(WeightsError, match=r"run-4/weights\.pt: missing"):
         factory(context(4))
     with pytest.raises(SubmissionError, match="no run 5"):
@@ -239,5 +251,5 @@ def test_dme_drl_refuses_a_run_whose_weights_files_does_not_list(tmp_path: Path)
     from benchmark.dme_drl.acting import shipped_factory
 
     folder = dme_copy(tmp_path, [3, 4], [3])
-    with pytest.raises(ValueError, match=r"does not list 'usar-v1/run-4/weights\.pt'"):
+    with pytest.raises(ValueError, match=rf"does not list '{DME_USAR_TRACK}/run-4/weights\.pt'"):
         shipped_factory(folder)
