@@ -48,7 +48,8 @@ def train_runs_command(
         raise fail(str(exc)) from None
 
     table = Table(title="validation mean steps (an episode not completed counts T_max)")
-    for column in ("run", "episodes", "selected", "its steps", "last", "its steps", "last/sel."):
+    table.add_column("run", overflow="fold")
+    for column in ("episodes", "selected", "its steps", "last", "its steps", "last/sel."):
         table.add_column(column)
     for s in summaries:
         sel, last = s.selected, s.last
@@ -61,7 +62,7 @@ def train_runs_command(
     stdout.print(table)
     for quantity in ("steps", "critic_loss", "actor_loss"):
         rows = Table(title=f"mean {quantity.replace('_', ' ')} per {window} training episodes")
-        rows.add_column("run")
+        rows.add_column("run", overflow="fold")
         width = max(len(getattr(s, quantity)) for s in summaries)
         for k in range(width):
             rows.add_column(f"{k * window}-{(k + 1) * window - 1}")
