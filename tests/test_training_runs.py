@@ -97,14 +97,20 @@ def test_an_untrained_method_declares_no_training_runs(tmp_path: Path) -> None:
 
 def test_committed_records_read_and_write_back_byte_for_byte() -> None:
     """Neither new field is written where it is unset: every record made before keeps its
-    bytes, and reads as the default weights' run."""
+    bytes, and reads as the default weights' run; a record of a training run writes both."""
     paths = sorted((PACKAGE_ROOT / "submissions").glob("*/runs/*/provenance.json"))
     assert paths
+    defaults = 0
     for path in paths:
         data = path.read_bytes()
         prov = Provenance.model_validate_json(data)
-        assert prov.options.training_run is None and prov.submission.manifest.training_runs is None
+        run, runs = prov.options.training_run, prov.submission.manifest.training_runs
+        assert (b'"training_run":' in data) == (run is not None), path
+        assert (b'"training_runs":' in data) == (runs is not None), path
+        assert run is None or runs is not None, path  # a run is one its manifest declares
+        defaults += run is None and runs is None
         assert (prov.model_dump_json(indent=2) + "\n").encode() == data, path
+    assert defaults  # records made before the fields existed are still among them
 
 
 # ------------------------------------------------------------------------------ running one

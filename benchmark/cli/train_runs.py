@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from benchmark.cli.console import fail, stdout
+
+if TYPE_CHECKING:
+    from benchmark.dme_drl.run_plots import RunSummary
 
 
 def train_runs_command(
@@ -29,8 +32,6 @@ def train_runs_command(
     """Compare training runs (seeds, or variants of a configuration): per run the validation
     steps of the selected and the last checkpoint, and the mean training steps, critic and
     actor loss over each window of episodes."""
-    from rich.table import Table
-
     from benchmark.dme_drl.run_plots import RunFolderError, plot_runs, summarise
     from benchmark.dme_drl.selection import SelectionError
 
@@ -46,6 +47,14 @@ def train_runs_command(
             plot_runs(runs, names, figure, warmup)
     except (RunFolderError, SelectionError) as exc:
         raise fail(str(exc)) from None
+
+    _print_tables(summaries, window)
+    if figure is not None:
+        stdout.print(f"figure written to {figure}", highlight=False)
+
+
+def _print_tables(summaries: list[RunSummary], window: int) -> None:
+    from rich.table import Table
 
     table = Table(title="validation mean steps (an episode not completed counts T_max)")
     table.add_column("run", overflow="fold")
@@ -70,5 +79,3 @@ def train_runs_command(
             values = getattr(s, quantity)
             rows.add_row(s.label, *(f"{v:.2f}" if v == v else "-" for v in values))
         stdout.print(rows)
-    if figure is not None:
-        stdout.print(f"figure written to {figure}", highlight=False)
