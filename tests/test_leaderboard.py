@@ -558,6 +558,8 @@ def test_overview_comes_first_and_every_track_is_there(site: Path, scores: Score
     assert tracks == sorted(tracks)
     assert tracks[-1] < text.index('class="ranking"') and tracks[0] < text.index("<figure")
     assert "No record of large-v1 is committed" in text and "docs/datasets.md" in text
+    assert "usar-v2 is usar-v1 with a validation split" in text
+    assert "byte for byte, so methods are ranked on usar-v1." in text
     assert "Overall rank: the mean over the track" in text
     overview = read_page(site / "index.html")
     rows = [a["data-method"] for tag, a in overview.elements

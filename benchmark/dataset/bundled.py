@@ -155,3 +155,7 @@ SPECS: dict[str, DatasetSpec] = {
     s.id: s for s in (USAR_V1, FLOORPLAN_V1, LARGE_V1, USAR_V2, FLOORPLAN_V2)
 }
 """Dataset definitions that ``build --freeze`` can create; add the next version here."""
+
+SHARES_TEST_OF: dict[str, str] = {USAR_V2.id: USAR_V1.id, FLOORPLAN_V2.id: FLOORPLAN_V1.id}
+"""A dataset that only adds a validation split -> the track whose test split it is, byte for
+byte: its test results are that track's, so the leaderboard ranks methods there."""

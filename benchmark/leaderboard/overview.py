@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from benchmark.dataset import SPECS
+from benchmark.dataset.bundled import SHARES_TEST_OF
 from benchmark.leaderboard.letters_view import Letters
 from benchmark.leaderboard.plots import condition
 from benchmark.leaderboard.text import interval_text, method_page
@@ -53,6 +54,13 @@ def track_order(scored: set[str]) -> list[str]:
 
 
 def no_records_note(track: str) -> str:
+    if track in SHARES_TEST_OF:
+        same = SHARES_TEST_OF[track]
+        return (
+            f"{track} is {same} with a validation split carved from its training maps, for "
+            f'checkpoint and hyperparameter selection (docs/datasets.md, "Validation splits"). '
+            f"Its test split is {same}'s, byte for byte, so methods are ranked on {same}."
+        )
     return NO_RECORDS.get(
         track,
         f"No method has a scored record of the full {track} test protocol yet: run "
