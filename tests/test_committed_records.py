@@ -72,9 +72,10 @@ def test_every_committed_record_is_scored() -> None:
     assert not scores.refused, "\n".join(
         f"{r.record}: {reason}" for r in scores.refused for reason in r.reasons
     )
-    assert sorted(e.record for e in scores.entries) == [
-        p.relative_to(root).as_posix() for p in RECORDS
-    ]
+    # An entry holds every training run of its method (``records``); a record set aside (default
+    # weights beside numbered runs) is not scored, so it fails here too.
+    scored = [r for e in scores.entries for r in e.records]
+    assert sorted(scored) == [p.relative_to(root).as_posix() for p in RECORDS]
 
 
 def test_the_committed_scores_file_is_readable() -> None:

@@ -216,13 +216,16 @@ def test_a_busy_loop_in_process_is_stopped_by_the_decision_timeout(
 
 
 ISOLATED_FAILURES = {
-    "hangs": ("time.sleep(60)", "no answer within 0.5 s (stopped)"),
-    "exits": ("os._exit(3)", "policy process died (exit code 3)"),
+    "hangs": ("time.sleep(60)", "no answer within 0.5 s (stopped)", "0.5"),
+    # A death is seen at once; the longer limit keeps a loaded machine from reporting it as a
+    # timeout first (seen in CI with 0.5 s).
+    "exits": ("os._exit(3)", "policy process died (exit code 3)", "5"),
     "segfaults": (
         "import ctypes, resource\n"
         "resource.setrlimit(resource.RLIMIT_CORE, (0, 0))\n"
         "ctypes.string_at(0)",
         "policy process died (exit code -11)",
+        "5",
     ),
 }
 
@@ -232,13 +235,13 @@ ISOLATED_FAILURES = {
 def test_an_isolated_policy_that_hangs_or_dies_fails_its_episode_only(
     tmp_path: Path, case: str
 ) -> None:
-    snippet, reason = ISOLATED_FAILURES[case]
+    snippet, reason, limit = ISOLATED_FAILURES[case]
     sub = write_submission(tmp_path / "sub", policy=misbehaving_policy(snippet))
     out = tmp_path / "out"
     began = time.monotonic()
     code, text = invoke(
         "run", sub, "--out", out, *THREE[:-1], "top-left,top-right", "--isolated",
-        "--decision-timeout", "0.5", "--workers", "1",
+        "--decision-timeout", limit, "--workers", "1",
     )  # fmt: skip
     assert time.monotonic() - began < 30
     assert code == 1, text
