@@ -57,7 +57,11 @@ def test_cli_prints_every_run_and_draws_the_figure(tmp_path: Path) -> None:
     assert "seed0" in result.output and "big-buffer" in result.output
     assert "1.500" in result.output  # last (120) over selected (80)
     assert "no selection" in result.output
-    assert "5.20" in result.output  # b's critic loss over episodes 0-2
+    # A row per window, a column per run: episodes 0-2's critic losses of a and b on one line.
+    assert any(
+        [cell.strip() for cell in line.split("│")[1:4]] == ["0-2", "1.20", "5.20"]
+        for line in result.output.splitlines()
+    ), result.output
     assert figure.read_text().lstrip().startswith("<?xml")
 
 

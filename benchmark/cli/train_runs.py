@@ -69,13 +69,15 @@ def _print_tables(summaries: list[RunSummary], window: int) -> None:
         table.add_row(s.label, str(s.episodes), str(sel.episode), f"{sel.steps:.1f}",
                       str(last.episode), f"{last.steps:.1f}", ratio)  # fmt: skip
     stdout.print(table)
+    # A row per window and a column per run: 2000 episodes make 20 windows, too many columns for
+    # a terminal, while runs are a handful.
     for quantity in ("steps", "critic_loss", "actor_loss"):
         rows = Table(title=f"mean {quantity.replace('_', ' ')} per {window} training episodes")
-        rows.add_column("run", overflow="fold")
-        width = max(len(getattr(s, quantity)) for s in summaries)
-        for k in range(width):
-            rows.add_column(f"{k * window}-{(k + 1) * window - 1}")
+        rows.add_column("episodes")
         for s in summaries:
-            values = getattr(s, quantity)
-            rows.add_row(s.label, *(f"{v:.2f}" if v == v else "-" for v in values))
+            rows.add_column(s.label, overflow="fold")
+        columns = [getattr(s, quantity) for s in summaries]
+        for k in range(max(len(c) for c in columns)):
+            cells = (f"{c[k]:.2f}" if k < len(c) and c[k] == c[k] else "-" for c in columns)
+            rows.add_row(f"{k * window}-{(k + 1) * window - 1}", *cells)
         stdout.print(rows)
