@@ -78,7 +78,7 @@ def test_the_readme_installs_what_ci_installs() -> None:
     assert re.findall(r"^python -m pip install --quiet (torch==\S+)", ci, re.M) == ["torch==2.13.0"]
     assert re.findall(r"^python -m pip install --quiet -e '([^']+)'", ci, re.M) == [".[dev]"]
     # Besides, AgileRL's venv (docs/env.md, "Recipes"), on the same PyTorch.
-    agilerl = r"^\.venv/agilerl/bin/python -m pip install --quiet "
+    agilerl = r"^\s*\.venv/agilerl/bin/python -m pip install --quiet "
     assert re.findall(agilerl + r"(torch==\S+)", ci, re.M) == ["torch==2.13.0"]
     assert re.findall(agilerl + r"-e '([^']+)'", ci, re.M) == [".[agilerl]"]
     # The CPU-only line installs the same PyTorch, from the index .ci/run takes from the same name.
