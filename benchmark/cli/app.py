@@ -21,6 +21,7 @@ from benchmark.cli.perf import perf_command
 from benchmark.cli.run import run
 from benchmark.cli.score import score
 from benchmark.cli.train import compare_command, train_command
+from benchmark.cli.train_policy import train_policy_command
 from benchmark.cli.train_runs import train_runs_command
 from benchmark.cli.verify import verify
 
@@ -35,6 +36,7 @@ app.add_typer(env_app, name="env", help="The PettingZoo environment: its rewards
 app.command(name="train")(train_command)
 app.command(name="train-compare")(compare_command)
 app.command(name="train-runs")(train_runs_command)
+app.command(name="train-policy")(train_policy_command)
 app.add_typer(leaderboard_app, name="leaderboard", help="Build the static leaderboard site.")
 app.add_typer(
     heldout_app,

@@ -31,3 +31,25 @@ SetupTimeoutOption = Annotated[
         "(with --isolated).",
     ),
 ]
+
+
+RunLabelsOption = Annotated[
+    list[str] | None,
+    typer.Option("--label", help="A name per run, in order (default: folder names)."),
+]
+FigureOption = Annotated[Path | None, typer.Option(help="Also draw the runs here (.png or .svg).")]
+WarmupOption = Annotated[
+    int | None, typer.Option(help="Mark the end of the warm-up at this episode.")
+]
+
+
+def run_labels(runs: list[Path], labels: list[str] | None, figure: Path | None) -> list[str]:
+    """One name per run folder, and a figure path that can be written; else a usage error."""
+    from benchmark.cli.console import fail
+
+    names = list(labels or [])
+    if names and len(names) != len(runs):
+        raise fail(f"--label given {len(names)} times for {len(runs)} runs; give one per run")
+    if figure is not None and figure.suffix.lower() not in (".png", ".svg"):
+        raise fail(f"--figure {figure}: write a .png or a .svg")
+    return names or [r.name for r in runs]

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from benchmark.cli.console import fail, stdout
+from benchmark.cli.options import FigureOption, RunLabelsOption, WarmupOption, run_labels
 
 if TYPE_CHECKING:
     from benchmark.dme_drl.run_plots import RunSummary
@@ -18,16 +19,10 @@ def train_runs_command(
         list[Path],
         typer.Argument(help="Training run folders (log.csv, and selection.csv if it selected)."),
     ],
-    label: Annotated[
-        list[str] | None, typer.Option(help="A name per run, in order (default: folder names).")
-    ] = None,
-    figure: Annotated[
-        Path | None, typer.Option(help="Also draw the runs here (.png or .svg).")
-    ] = None,
+    label: RunLabelsOption = None,
+    figure: FigureOption = None,
     window: Annotated[int, typer.Option(min=1, help="Episodes per row of mean losses.")] = 100,
-    warmup: Annotated[
-        int | None, typer.Option(help="Mark the end of the warm-up at this episode.")
-    ] = None,
+    warmup: WarmupOption = None,
 ) -> None:
     """Compare training runs (seeds, or variants of a configuration): per run the validation
     steps of the selected and the last checkpoint, and the mean training steps, critic and
@@ -35,12 +30,7 @@ def train_runs_command(
     from benchmark.dme_drl.run_plots import RunFolderError, plot_runs, summarise
     from benchmark.dme_drl.selection import SelectionError
 
-    names = list(label or [])
-    if names and len(names) != len(runs):
-        raise fail(f"--label given {len(names)} times for {len(runs)} runs; give one per run")
-    names = names or [r.name for r in runs]
-    if figure is not None and figure.suffix.lower() not in (".png", ".svg"):
-        raise fail(f"--figure {figure}: write a .png or a .svg")
+    names = run_labels(runs, label, figure)
     try:
         summaries = [summarise(r, n, window) for r, n in zip(runs, names, strict=True)]
         if figure is not None:

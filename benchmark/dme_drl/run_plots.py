@@ -6,7 +6,8 @@ run folder, or what ``train --ship`` copied into a track (``TRACK/training/run-S
 :func:`summarise` gives the validation steps of the selected and the last checkpoint (a rise
 from one to the other is degradation the rule guarded against) and the critic's and actor's mean
 loss over consecutive windows of episodes; :func:`plot_runs` draws the training steps, the
-validation steps per checkpoint and both losses, one line per run.
+validation steps per checkpoint and both losses, one line per run; :func:`plot_policy` how
+decided each run's actors are per checkpoint (``benchmark.dme_drl.policy_stats``).
 """
 
 from __future__ import annotations
@@ -14,13 +15,18 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from benchmark.dme_drl.curves import moving_average, read_log
+from benchmark.dme_drl.policy_stats import CheckpointPolicy
 from benchmark.dme_drl.selection import SELECTION_NAME, Checkpoint, best, read_selection
 from benchmark.dme_drl.train import LOG_NAME
 from benchmark.leaderboard.plot_style import WIDTH_IN, _figure, _style
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 # Okabe-Ito, colour-blind safe, in the order runs are given
 COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#F0E442", "#000000")
@@ -115,8 +121,35 @@ def plot_runs(folders: Sequence[Path], labels: Sequence[str], path: Path,
         for ax in axes[2:]:
             ax.set_xlabel("training episode")
         axes[0].legend(loc="upper right", fontsize="small")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        suffix = path.suffix.lstrip(".").lower()
-        fig.savefig(
-            path, format=suffix, dpi=150, metadata={} if suffix == "png" else {"Date": None}
-        )
+        _write(fig, path)
+
+
+def plot_policy(runs: Sequence[Sequence[CheckpointPolicy]], labels: Sequence[str], path: Path,
+                warmup: int | None = None) -> None:  # fmt: skip
+    """Per checkpoint, the share of decisions that explore (1 - top probability) and the
+    agreement with the selected checkpoint, one line per run."""
+    with _style():
+        fig = _figure(WIDTH_IN, 2.8)
+        axes = fig.subplots(1, 2, sharex=True)
+        for i, (rows, name) in enumerate(zip(runs, labels, strict=True)):
+            colour = COLOURS[i % len(COLOURS)]
+            x = [r.episode for r in rows]
+            style = {"color": colour, "lw": 1.3, "marker": "o", "markersize": 2.5}
+            axes[0].plot(x, [1.0 - r.top for r in rows], label=name, **style)
+            axes[1].plot(x, [r.agree for r in rows], **style)
+        axes[0].set_title("exploring decisions, 1 - top probability")
+        axes[1].set_title("same direction as the selected checkpoint")
+        for ax in axes:
+            ax.set_xlabel("training episode")
+            ax.set_ylim(0.0, 1.0)
+            if warmup:
+                ax.axvline(warmup, color="#999999", lw=0.8, ls=":")
+        axes[0].legend(loc="upper right", fontsize="small")
+        _write(fig, path)
+
+
+def _write(fig: Figure, path: Path) -> None:
+    """PNG or SVG by ``path``'s suffix; an SVG carries no date, so a redraw is the same bytes."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    suffix = path.suffix.lstrip(".").lower()
+    fig.savefig(path, format=suffix, dpi=150, metadata={} if suffix == "png" else {"Date": None})
