@@ -6,6 +6,8 @@ from __future__ import annotations
 import csv
 import dataclasses
 import hashlib
+import json
+import re
 import shutil
 from pathlib import Path
 
@@ -15,9 +17,15 @@ import torch
 from typer.testing import CliRunner
 
 from benchmark.cli.app import app
+from benchmark.cli.train import _variant
 from benchmark.dataset import load_dataset
 from benchmark.dme_drl.compare import compare
-from benchmark.dme_drl.config import TrainingConfig, TrainingConfigError, load_config
+from benchmark.dme_drl.config import (
+    TrainingConfig,
+    TrainingConfigError,
+    load_config,
+    with_settings,
+)
 from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME, Trainer, TrainingError, train
 from benchmark.dme_drl.weights import WeightsError, load_weights
 from benchmark.harness.submission import load_submission, read_manifest
@@ -216,6 +224,63 @@ def test_training_configuration_errors_name_the_file_and_field(tmp_path: Path) -
     assert len(TRACKS) >= 2
     for track in TRACKS:
         assert load_config(DME / track).dataset == track
+
+
+def test_set_changes_the_named_fields_only_and_a_bad_setting_names_it() -> None:
+    variant = with_settings(SMALL, ["replay_capacity=15000", " actor_lr = 3e-5", "select=true"])
+    assert (variant.replay_capacity, variant.actor_lr, variant.select) == (15000, 3e-5, True)
+    unchanged = {"replay_capacity", "actor_lr", "select"}
+    assert {k: v for k, v in variant.model_dump().items() if k not in unchanged} == {
+        k: v for k, v in SMALL.model_dump().items() if k not in unchanged
+    }
+    assert with_settings(SMALL, []) == SMALL
+    for bad, message in [
+        ("gama=0.9", "'gama=0.9': not FIELD=VALUE with FIELD one of algorithm"),
+        ("replay_capacity", "not FIELD=VALUE"),
+        ("dataset=usar-v2", "is not a TOML value (quote a string)"),
+        ("replay_capacity=-1", "--set: field 'replay_capacity'"),
+        ("split='test'", "--set: field 'split'"),
+    ]:
+        with pytest.raises(TrainingConfigError, match=re.escape(message)):
+            with_settings(SMALL, [bad])
+
+
+@pytest.mark.slow
+def test_a_run_with_set_trains_the_variant_resumes_only_as_it_and_never_ships(
+    tmp_path: Path,
+) -> None:
+    sub = tmp_path / "dme_drl"
+    shutil.copytree(DME, sub, ignore=shutil.ignore_patterns("training", "run-*", "__pycache__"))
+    name = usar_track(sub)
+    (sub / name / "training.toml").write_text(
+        f"dataset = '{name}'\nepisodes = 1\nwarmup_episodes = 1\nbatch_size = 8\n"
+        "lstm_hidden = 16\ncritic_hidden = 32\n"
+    )
+    runner = CliRunner()
+    before = (sub / "submission.toml").read_bytes()
+    base = ["train", str(sub), "--dataset", name, "--out", str(tmp_path / "run")]
+    result = runner.invoke(app, [*base, "--set", "replay_capacity=700", "--ship"])
+    assert result.exit_code == 2 and "--ship" in result.output
+    assert not (tmp_path / "run").exists()
+    result = runner.invoke(app, [*base, "--set", "replay_capacity=0"])
+    assert result.exit_code == 2 and "--set: field 'replay_capacity'" in _unwrapped(result.output)
+    result = runner.invoke(app, [*base, "--set", "replay_capacity=700", "--set", "tau=0.02"])
+    assert result.exit_code == 0, result.output
+    assert "replay_capacity=700, tau=0.02" in _unwrapped(result.output)
+    meta = json.loads((tmp_path / "run" / "checkpoint" / "meta.json").read_text())
+    assert (meta["config"]["replay_capacity"], meta["config"]["tau"]) == (700, 0.02)
+    assert meta["config"]["lstm_hidden"] == 16  # the rest is the file's
+    # Resuming takes the same settings: without them it is another configuration.
+    result = runner.invoke(app, [*base, "--resume", "--episodes", "2"])
+    assert result.exit_code == 2 and "'config' differs" in _unwrapped(result.output)
+    result = runner.invoke(app, [*base, "--resume", "--episodes", "2", "--set",
+                                 "replay_capacity=700", "--set", "tau=0.02"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert (sub / "submission.toml").read_bytes() == before
+    assert not (sub / name / "training").exists()
+    assert _variant(["replay_capacity=700", "dataset = 'x/y'"]) == (
+        "-replay_capacity=700-dataset=xy"
+    )  # the default --out: training/dme_drl-TRACK-seedS-replay_capacity=700-...
 
 
 @pytest.mark.slow

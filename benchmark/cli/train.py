@@ -53,6 +53,15 @@ def train_command(
             help="Copy the weights, log and curve into the submission, update its sha256."
         ),
     ] = False,
+    settings: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set",
+            metavar="FIELD=VALUE",
+            help="Change one training.toml field for this run (repeatable): a variant, which "
+            "does not ship.",
+        ),
+    ] = None,
 ) -> None:
     """Train a submission's policy on its training split, with checkpoints and resume."""
     from benchmark.dme_drl.curves import plot_learning_curve
@@ -62,12 +71,17 @@ def train_command(
     if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
         raise fail(f"--device must be cpu or cuda, not {device!r}")
     track = track_folder(submission, dataset)
+    if settings and ship:
+        raise fail("--ship ships what the track's training.toml trains; a run with --set is a "
+                   "variant: train it without --ship, or change training.toml")  # fmt: skip
     if is_mappo(track):  # TorchRL's MAPPO (baselines/mappo): benchmark.cli.train_mappo
+        if settings:
+            raise fail(f"--set changes a DME-DRL training.toml; {track} trains MAPPO")
         return train_mappo(submission, dataset, track, episodes, seed, out, resume, device,
                            tensorboard, ship)  # fmt: skip
-    name, config = _track_config(submission, dataset, track)
+    name, config = _track_config(submission, dataset, track, settings or [])
     label = f"{name}-{dataset}" if dataset else name
-    folder = out or PACKAGE_ROOT / "training" / f"{label}-seed{seed}"
+    folder = out or PACKAGE_ROOT / "training" / f"{label}-seed{seed}{_variant(settings or [])}"
     _train_with_bar(config, folder, name, seed, episodes or config.episodes, resume, device,
                     tensorboard)  # fmt: skip
     plot_learning_curve(folder / LOG_NAME, folder / "learning_curve.png", config.warmup_episodes)
@@ -80,9 +94,22 @@ def train_command(
         stdout.print(f"shipped into {submission}: {', '.join(shipped)} sha256 {digest}")
 
 
-def _track_config(submission: Path, dataset: str | None, track: Path) -> tuple[str, TrainingConfig]:
-    """The submission's name and the track's training config; a missing or wrong one exits 2."""
-    from benchmark.dme_drl.config import CONFIG_NAME, TrainingConfigError, load_config
+def _variant(settings: list[str]) -> str:
+    """A variant's default folder suffix, so it never lands in the track's own run folder."""
+    return "".join("-" + re.sub(r"[^A-Za-z0-9_.=-]", "", s) for s in settings)
+
+
+def _track_config(
+    submission: Path, dataset: str | None, track: Path, settings: list[str]
+) -> tuple[str, TrainingConfig]:
+    """The submission's name and the track's training config, with any ``--set`` applied; a
+    missing or wrong one exits 2."""
+    from benchmark.dme_drl.config import (
+        CONFIG_NAME,
+        TrainingConfigError,
+        load_config,
+        with_settings,
+    )
     from benchmark.harness.submission import SubmissionError, read_manifest
 
     try:
@@ -95,6 +122,12 @@ def _track_config(submission: Path, dataset: str | None, track: Path) -> tuple[s
     if dataset and config.dataset != dataset:
         raise fail(f"{track / CONFIG_NAME}: field 'dataset' is {config.dataset!r}, "
                    f"but this is the folder of {dataset!r}")  # fmt: skip
+    if settings:
+        try:
+            config = with_settings(config, settings)
+        except TrainingConfigError as exc:
+            raise fail(str(exc)) from None
+        stdout.print(f"a variant of {track / CONFIG_NAME}: {', '.join(settings)}")
     return manifest.name, config
 
 

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from benchmark.validation import read_toml_model
+from benchmark.validation import format_errors, read_toml_model
 
 CONFIG_NAME = "training.toml"
 
@@ -64,3 +65,28 @@ def load_config(folder: Path) -> TrainingConfig:
     if not path.is_file():
         raise TrainingConfigError(f"{path}: missing; a trainable submission has a {CONFIG_NAME}")
     return read_toml_model(path, TrainingConfig, TrainingConfigError)
+
+
+def with_settings(config: TrainingConfig, settings: list[str]) -> TrainingConfig:
+    """``config`` with ``FIELD=VALUE`` settings (``mre-bench train --set``) applied: a variant of
+    a track's configuration, for a control run or tuning on the validation split. VALUE is a TOML
+    value (``15000``, ``3e-5``, ``true``, ``"usar-v2"``), validated as the file's would be."""
+    values = config.model_dump()
+    for setting in settings:
+        field, sep, raw = setting.partition("=")
+        field = field.strip()
+        if not sep or field not in TrainingConfig.model_fields:
+            known = ", ".join(TrainingConfig.model_fields)
+            raise TrainingConfigError(
+                f"--set {setting!r}: not FIELD=VALUE with FIELD one of {known}"
+            )
+        try:
+            values[field] = tomllib.loads(f"value = {raw.strip()}")["value"]
+        except tomllib.TOMLDecodeError:
+            raise TrainingConfigError(
+                f"--set {setting!r}: {raw.strip()!r} is not a TOML value (quote a string)"
+            ) from None
+    try:
+        return TrainingConfig.model_validate(values)
+    except ValidationError as exc:
+        raise TrainingConfigError(format_errors("--set", exc)) from None
