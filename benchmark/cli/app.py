@@ -52,6 +52,9 @@ app.command(name="compare")(compare_runs)
 
 
 def main() -> None:
+    from benchmark.numerics import pin_cpu_numerics
+
+    pin_cpu_numerics()  # before any command imports torch
     try:
         app()
     except KeyboardInterrupt:

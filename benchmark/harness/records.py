@@ -130,6 +130,8 @@ class Machine(_Strict):
     processor: str
     cpus: int
     python: str
+    cpu_numerics: dict[str, str] = {}
+    """The PyTorch CPU code path in force (``benchmark.numerics``); empty in older records."""
 
 
 class Session(_Strict):

@@ -34,6 +34,7 @@ from benchmark.harness.records import (
 )
 from benchmark.harness.run_plan import RunError, line_key
 from benchmark.harness.submission import Submission
+from benchmark.numerics import cpu_environment
 from benchmark.sim.schedule import EpisodeKey
 
 # ------------------------------------------------------------------------------ provenance
@@ -74,6 +75,7 @@ def new_session(executor: str, workers: int) -> Session:
             processor=platform.processor() or platform.machine(),
             cpus=os.cpu_count() or 1,
             python=platform.python_version(),
+            cpu_numerics=cpu_environment(),
         ),
         libraries=_libraries(),
         executor=executor,

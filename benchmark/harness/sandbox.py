@@ -23,6 +23,7 @@ from pathlib import Path
 
 import benchmark
 from benchmark.harness.policy_host import NUMBA_CACHE, NUMBA_SEED
+from benchmark.numerics import cpu_environment
 
 PACKAGE = Path(benchmark.__file__).resolve().parent
 
@@ -177,6 +178,7 @@ def _env() -> list[str]:
         "NUMBA_CACHE_DIR": NUMBA_CACHE,
         "PYTHONDONTWRITEBYTECODE": "1",
         "OMP_NUM_THREADS": "1",
+        **cpu_environment(),  # the host's pinned PyTorch code path (benchmark.numerics)
     }
     return [arg for name, value in env.items() for arg in ("--setenv", name, value)]
 
