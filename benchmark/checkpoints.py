@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import shutil
 from collections.abc import Callable
+from datetime import UTC
 from pathlib import Path
 from typing import Any
 
@@ -53,3 +54,32 @@ def read(out: Path, seed: int, same_config: Callable[[Any], bool],
     if not same_config(config):
         raise error(f"{meta_path}: field 'config' differs from this configuration")
     return folder, meta
+
+
+MACHINE = "machine.json"
+
+
+def record_machine(out: Path, episode: int, threads: int) -> None:
+    """Add this start (or resume, from ``episode``) to the run's ``machine.json``: where it ran,
+    on which CPU code path, since a run's bits depend on them (``benchmark.numerics``)."""
+    import platform
+    from datetime import datetime
+
+    import torch
+
+    from benchmark.numerics import cpu_environment, cpu_model
+
+    path = out / MACHINE
+    sessions = json.loads(path.read_text()) if path.is_file() else []
+    sessions.append({
+        "started": datetime.now(UTC).isoformat(timespec="seconds"),
+        "from_episode": episode,
+        "cpu": cpu_model(),
+        "cpu_numerics": cpu_environment(),
+        "torch": torch.__version__,
+        "threads": threads,
+        "platform": platform.platform(),
+    })  # fmt: skip
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(sessions, indent=1) + "\n")
+    tmp.replace(path)

@@ -25,6 +25,7 @@ def _run(tmp_path: Path, name: str, payload: bytes) -> Path:
     (run / "log.csv").write_text(f"episode\n{name}\n")
     (run / "learning_curve.png").write_bytes(b"png")
     (run / "selection.csv").write_text("episode,selected\n50,1\n")
+    (run / "machine.json").write_text(f'[{{"cpu": "{name}"}}]\n')
     return run
 
 
@@ -57,6 +58,7 @@ def test_a_listed_run_ships_to_its_folder_and_only_the_lowest_is_the_default(
     assert shipped == ["t/run-1/weights.pt"]
     assert not (sub / "t" / "weights.pt").exists()
     assert (sub / "t" / "training" / "run-1" / "log.csv").read_text() == "episode\nr1\n"
+    assert '"r1"' in (sub / "t" / "training" / "run-1" / "machine.json").read_text()
     _, shipped = ship_weights(sub, _run(tmp_path, "r0", b"C"), "t", seed=0)
     assert shipped == ["t/run-0/weights.pt", "t/weights.pt"]
     assert (sub / "t" / "weights.pt").read_bytes() == b"C"

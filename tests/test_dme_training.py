@@ -16,6 +16,7 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
+from benchmark.checkpoints import MACHINE
 from benchmark.cli.app import app
 from benchmark.cli.train import _variant
 from benchmark.dataset import load_dataset
@@ -29,6 +30,7 @@ from benchmark.dme_drl.config import (
 from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME, Trainer, TrainingError, train
 from benchmark.dme_drl.weights import WeightsError, load_weights
 from benchmark.harness.submission import load_submission, read_manifest
+from benchmark.numerics import cpu_environment, cpu_model
 from benchmark.sim.episode import run_episode
 from benchmark.sim.metrics import episode_metrics
 
@@ -82,6 +84,12 @@ def test_an_interrupted_run_resumes_to_the_same_weights(tmp_path: Path) -> None:
     whole, parts = tmp_path / "whole", tmp_path / "parts"
     assert _digest(whole / WEIGHTS_NAME) == _digest(parts / WEIGHTS_NAME)
     assert (whole / LOG_NAME).read_bytes() == (parts / LOG_NAME).read_bytes()
+    # each start says where it ran, on which CPU code path, and from which episode
+    sessions = json.loads((parts / MACHINE).read_text())
+    assert [s["from_episode"] for s in sessions] == [0, 2]
+    assert sessions[-1]["cpu"] == cpu_model()
+    assert sessions[-1]["cpu_numerics"] == cpu_environment()
+    assert sessions[-1]["threads"] == SMALL.threads
 
 
 def test_a_resume_with_another_seed_or_configuration_is_refused(tmp_path: Path) -> None:

@@ -47,7 +47,7 @@ from benchmark.harness.records import (
 from benchmark.harness.runner import RunError, RunSummary, default_options, line_key, run_submission
 from benchmark.harness.submission import load_factory, read_manifest
 from benchmark.harness.verify import verify_run
-from benchmark.numerics import cpu_environment
+from benchmark.numerics import cpu_environment, cpu_model
 from benchmark.sim.episode import run_episode
 from benchmark.sim.metrics import episode_metrics
 from benchmark.sim.trajectory import Trajectory
@@ -174,6 +174,7 @@ def test_a_run_records_provenance_episodes_and_timings(mover: Path, tmp_path: Pa
     assert session["machine"]["cpus"] == os.cpu_count()
     assert session["machine"]["platform"] == platform.platform()
     assert session["machine"]["cpu_numerics"] == cpu_environment()
+    assert session["machine"]["cpu"] == cpu_model()
     for name in ("mre-bench", "numpy", "numba", "pydantic", "typer"):
         assert session["libraries"][name] == metadata.version(name)
     started = datetime.fromisoformat(session["started"])

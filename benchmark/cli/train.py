@@ -175,6 +175,7 @@ def ship_weights(
     Otherwise the run ships as the default weights. Returns the weights' sha256 and the paths
     (inside the submission) it wrote them to.
     """
+    from benchmark.checkpoints import MACHINE
     from benchmark.dme_drl.acting import run_folder
     from benchmark.dme_drl.selection import SELECTION_NAME
     from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME
@@ -209,7 +210,7 @@ def ship_weights(
         (track / weights).parent.mkdir(parents=True, exist_ok=True)
         (track / docs).mkdir(parents=True, exist_ok=True)
         shutil.copyfile(run / WEIGHTS_NAME, track / weights)
-        for name in (LOG_NAME, "learning_curve.png", SELECTION_NAME):
+        for name in (LOG_NAME, "learning_curve.png", SELECTION_NAME, MACHINE):
             if (run / name).is_file():
                 shutil.copyfile(run / name, track / docs / name)
         text = entry(prefix + weights).sub(rf'\g<1>"{digest}"', text)

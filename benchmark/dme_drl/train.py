@@ -333,6 +333,7 @@ def train(config: TrainingConfig, out: Path, seed: int, episodes: int | None = N
     trainer = Trainer(config, out, seed, device, tensorboard)
     if resume and (out / LOG_NAME).exists():
         trainer.load_checkpoint()
+    checkpoints.record_machine(out, trainer.episode, config.threads)
     trainer.run(episodes or config.episodes, progress)
     return trainer
 

@@ -132,6 +132,18 @@ class Machine(_Strict):
     python: str
     cpu_numerics: dict[str, str] = {}
     """The PyTorch CPU code path in force (``benchmark.numerics``); empty in older records."""
+    cpu: str = ""
+    """The CPU's name, family and model (``benchmark.numerics.cpu_model``): a learned policy's
+    numerics depend on it besides the pinned path; empty in older records."""
+
+    @model_serializer(mode="wrap")
+    def _leave_out_unrecorded(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # An older record, which had neither field, writes back byte for byte.
+        data = handler(self)
+        for name in ("cpu_numerics", "cpu"):
+            if not data.get(name):
+                data.pop(name, None)
+        return data
 
 
 class Session(_Strict):

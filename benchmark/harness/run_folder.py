@@ -34,7 +34,7 @@ from benchmark.harness.records import (
 )
 from benchmark.harness.run_plan import RunError, line_key
 from benchmark.harness.submission import Submission
-from benchmark.numerics import cpu_environment
+from benchmark.numerics import cpu_environment, cpu_model
 from benchmark.sim.schedule import EpisodeKey
 
 # ------------------------------------------------------------------------------ provenance
@@ -76,6 +76,7 @@ def new_session(executor: str, workers: int) -> Session:
             cpus=os.cpu_count() or 1,
             python=platform.python_version(),
             cpu_numerics=cpu_environment(),
+            cpu=cpu_model(),
         ),
         libraries=_libraries(),
         executor=executor,
