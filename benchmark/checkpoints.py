@@ -5,9 +5,10 @@ checkpoint, and read back with its metadata checked against the run resuming it.
 from __future__ import annotations
 
 import json
+import platform
 import shutil
 from collections.abc import Callable
-from datetime import UTC
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -62,10 +63,7 @@ MACHINE = "machine.json"
 def record_machine(out: Path, episode: int, threads: int) -> None:
     """Add this start (or resume, from ``episode``) to the run's ``machine.json``: where it ran,
     on which CPU code path, since a run's bits depend on them (``benchmark.numerics``)."""
-    import platform
-    from datetime import datetime
-
-    import torch
+    import torch  # only the trainers, which have it loaded, write this
 
     from benchmark.numerics import cpu_environment, cpu_model
 
