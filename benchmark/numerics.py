@@ -61,10 +61,10 @@ def pinned_for(vendor: str) -> dict[str, str]:
 
 
 def pin_cpu_numerics() -> dict[str, str]:
-    """Set each variable of :func:`pinned_for` this CPU that the user has not set (a value set is
-    theirs to keep, e.g. ``MKL_CBWR=AVX2`` on AMD) and return the values in force. Only a process
-    that has not imported torch yet is pinned: the ``mre-bench`` command calls this first, and
-    child processes inherit it. ``MRE_BENCH_CPU_NUMERICS=native`` turns the pinning off."""
+    """Set each variable pinned for this CPU (:func:`pinned_for`) that the user has not set (a
+    value set is theirs to keep, e.g. ``MKL_CBWR=AVX2`` on AMD) and return the values in force.
+    Only a process that has not imported torch yet is pinned: the ``mre-bench`` command calls this
+    first, and child processes inherit it. ``MRE_BENCH_CPU_NUMERICS=native`` turns it off."""
     if os.environ.get(NATIVE) != "native":
         for name, value in pinned_for(cpu_vendor()).items():
             os.environ.setdefault(name, value)

@@ -1,6 +1,6 @@
 """PyTorch's CPU code path is pinned for every ``mre-bench`` process and its sandboxes, so a
 training run's bits do not depend on whether the CPU has AVX-512 (``benchmark.numerics``); MKL's
-only on Intel, where its AVX2 mode is the path an AMD CPU takes anyway."""
+only on Intel: on AMD its AVX2 mode would replace the path MKL takes there."""
 
 from __future__ import annotations
 
