@@ -45,14 +45,18 @@ def cpu_vendor() -> str:
     return _cpuinfo().get("vendor_id", "") or (INTEL if "Intel" in platform.processor() else "")
 
 
+def cpu_name() -> str:
+    """The CPU's marketing name (``AMD EPYC``), or what Python knows of the processor off Linux."""
+    return _cpuinfo().get("model name", "") or platform.processor() or platform.machine()
+
+
 def cpu_model() -> str:
     """The CPU's name, with its family and model numbers where the system gives them
     (``AMD EPYC (family 25, model 1)``): what a run's numerics depend on besides the pins."""
     info = _cpuinfo()
-    name = info.get("model name", "") or platform.processor() or platform.machine()
     if "cpu family" in info and "model" in info:
-        return f"{name} (family {info['cpu family']}, model {info['model']})"
-    return name
+        return f"{cpu_name()} (family {info['cpu family']}, model {info['model']})"
+    return cpu_name()
 
 
 def pinned_for(vendor: str) -> dict[str, str]:

@@ -20,6 +20,7 @@ import numpy as np
 
 from benchmark.api.protocol import USAR_CONDITIONS
 from benchmark.harness.submission import load_submission, read_manifest
+from benchmark.numerics import cpu_name
 from benchmark.perf.simulator import cluttered_specs, measure
 from benchmark.sim.episode import EpisodeSpec
 
@@ -121,21 +122,10 @@ def machine() -> dict[str, object]:
     """What the figures were measured on, as far as Python can tell."""
     return {
         "platform": platform.platform(),
-        "processor": _cpu_model() or platform.processor() or platform.machine(),
+        "processor": cpu_name(),
         "cpus": os.cpu_count(),
         "python": platform.python_version(),
     }
-
-
-def _cpu_model() -> str | None:
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return None
-    for line in text.splitlines():
-        if line.startswith("model name"):
-            return line.partition(":")[2].strip()
-    return None
 
 
 CSV_COLUMNS = ("baseline", "side", "team_steps", "seconds", "repeats", "team_steps_per_s",
