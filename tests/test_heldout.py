@@ -4,6 +4,10 @@ public results with a flag, and reproduced from a revealed seed."""
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -17,10 +21,24 @@ from benchmark.dataset import (
     build_dataset,
     load_dataset,
 )
-from benchmark.dataset.heldout import SEED_ENV, HeldoutError, build_heldout, secret_seed
-from benchmark.dataset.heldout_rounds import ROUNDS_FILE, check_revealed, read_rounds
+from benchmark.dataset.heldout import (
+    SEED_ENV,
+    HeldoutError,
+    build_heldout,
+    regenerate_digest,
+    secret_seed,
+)
+from benchmark.dataset.heldout_rounds import (
+    ROUNDS_FILE,
+    HeldoutRound,
+    HeldoutRounds,
+    check_revealed,
+    read_rounds,
+    write_rounds,
+)
 from benchmark.dataset.store import ENV_EXTRA, ENV_ROOT, UnknownDatasetError
-from benchmark.harness.heldout_run import is_bundled
+from benchmark.harness import heldout_run
+from benchmark.harness.heldout_run import default_budget, is_bundled, run_bounded
 from benchmark.harness.records import read_provenance
 from benchmark.harness.runner import default_options, run_submission
 from benchmark.leaderboard import build_from_scores
@@ -130,6 +148,235 @@ def test_the_committed_rounds_parse_and_every_revealed_seed_reproduces() -> None
     for r in rounds.round:
         if r.seed is not None:
             check_revealed(r)
+
+
+# ------------------------------------------------------------------------------- seed reuse
+
+SEED2 = "8355608123456789012"
+"""A second test secret."""
+
+
+def _tiny_root(env: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """The frozen track of 8 test episodes, found by id."""
+    root = tmp_path / "datasets"
+    build_dataset(TINY_SPEC, root / TINY_SPEC.id)
+    env.setenv(ENV_ROOT, str(root))
+
+
+def _round(number: int, seed: str, revealed: bool = False) -> HeldoutRound:
+    return HeldoutRound(
+        id=f"tiny-v1-heldout-v{number}", track=TINY_SPEC.id, started="2025-01-01",
+        manifest_sha256=regenerate_digest(TINY_SPEC.id, number, int(seed)),
+        seed=seed if revealed else None,
+    )  # fmt: skip
+
+
+def test_a_seed_already_used_by_a_round_is_refused(env: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    _tiny_root(env, tmp_path)
+    rounds = tmp_path / "heldout.toml"
+    assert invoke("start", "--track", TINY_SPEC.id, "--rounds", rounds).exit_code == 0
+    before = rounds.read_text()
+    # The next round from the same secret (a seed not renewed): the same maps. Refused, though
+    # the file holds no seed: the seed rebuilds round 1's listed manifest.
+    again = invoke("start", "--track", TINY_SPEC.id, "--rounds", rounds)
+    assert again.exit_code == 2, again.output
+    line = " ".join(again.output.split())
+    assert f"{rounds}: round 'tiny-v1-heldout-v2': this seed is already round " in line
+    assert "'tiny-v1-heldout-v1''s" in line and SEED not in again.output
+    assert rounds.read_text() == before
+    env.setenv(SEED_ENV, SEED2)
+    assert invoke("start", "--track", TINY_SPEC.id, "--rounds", rounds).exit_code == 0
+    # Round 1 revealed: its seed, now public, is refused for round 3 (compared in clear).
+    assert invoke("reveal", "--round", "tiny-v1-heldout-v1", "--seed", SEED,
+                  "--rounds", rounds).exit_code == 0  # fmt: skip
+    env.setenv(SEED_ENV, SEED)
+    revealed = invoke("start", "--track", TINY_SPEC.id, "--rounds", rounds)
+    assert revealed.exit_code == 2 and "already round 'tiny-v1-heldout-v1''s" in revealed.output
+    assert len(read_rounds(rounds).round) == 2
+
+
+def test_a_round_listed_with_a_reused_seed_is_neither_built_nor_verified(
+    env: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """A file written by hand (or before the check): round 2 drawn from round 1's seed."""
+    _tiny_root(env, tmp_path)
+    rounds = tmp_path / "heldout.toml"
+    write_rounds(HeldoutRounds(round=(_round(1, SEED), _round(2, SEED))), rounds)
+    built = invoke("build", "--track", TINY_SPEC.id, "--out", tmp_path / "ho", "--rounds", rounds)
+    assert built.exit_code == 2, built.output
+    assert "round 'tiny-v1-heldout-v2': this seed is already round 'tiny-v1-heldout-v1''s" in (
+        " ".join(built.output.split())
+    )
+    assert not (tmp_path / "ho" / "tiny-v1-heldout-v2").exists()
+    write_rounds(HeldoutRounds(round=(_round(1, SEED, revealed=True), _round(2, SEED))), rounds)
+    verified = invoke("verify", "--rounds", rounds)
+    assert verified.exit_code == 2 and "already round 'tiny-v1-heldout-v2''s" in verified.output
+    # Distinct seeds pass both.
+    write_rounds(HeldoutRounds(round=(_round(1, SEED2, revealed=True), _round(2, SEED))), rounds)
+    assert invoke("verify", "--rounds", rounds).exit_code == 0
+    assert invoke("build", "--track", TINY_SPEC.id, "--out", tmp_path / "ho",
+                  "--rounds", rounds).exit_code == 0  # fmt: skip
+
+
+# ------------------------------------------------------------- one method's failure, budgets
+
+
+def _tiny_round(env: pytest.MonkeyPatch, tmp_path: Path) -> tuple[Path, Path]:
+    """Round 1 of the tiny track built from the test secret; (rounds file, held-out folder)."""
+    _tiny_root(env, tmp_path)
+    rounds, ho = tmp_path / "heldout.toml", tmp_path / "ho"
+    write_rounds(HeldoutRounds(round=(_round(1, SEED),)), rounds)
+    build_heldout(TINY_SPEC.id, 1, int(SEED), ho)
+    env.setenv(ENV_EXTRA, str(ho))
+    return rounds, ho
+
+
+def _run(rounds: Path, ho: Path, records: Path, *folders: Path, budget: float | None = None):
+    extra = [] if budget is None else ["--budget", str(budget)]
+    return invoke("run", *folders, "--datasets", ho, "--records", records,
+                  "--track", TINY_SPEC.id, "--rounds", rounds, *extra)  # fmt: skip
+
+
+def _record(records: Path, name: str) -> Path:
+    return records / name / "runs" / "tiny-v1-heldout-v1-test"
+
+
+def _said(result, text: str) -> bool:
+    """Whether a command printed ``text``; whitespace aside, as the console wraps long lines
+    (paths included)."""
+    return "".join(text.split()) in "".join(result.output.split())
+
+
+def _episodes(out: Path) -> int:
+    return len((out / "episodes.jsonl").read_text().splitlines())
+
+
+def test_a_method_whose_run_raises_does_not_stop_the_others(
+    env: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    rounds, ho = _tiny_round(env, tmp_path)
+    real = heldout_run.run_submission
+
+    def crashes_the_host(folder: Path, *args, **kwargs):  # as a reply nested 100,000 deep did
+        if folder.name == "random_walk":
+            raise RecursionError("maximum recursion depth exceeded while decoding")
+        return real(folder, *args, **kwargs)
+
+    env.setattr(heldout_run, "run_submission", crashes_the_host)
+    records = tmp_path / "records"
+    broken = tmp_path / "broken"  # no manifest at all: refused before it runs
+    broken.mkdir()
+    folders = [PACKAGE_ROOT / "baselines" / n for n in ("random_walk", "nearest_frontier")]
+    ran = _run(rounds, ho, records, folders[0], broken, folders[1])
+    assert ran.exit_code == 1, ran.output
+    assert ran.exception is None or isinstance(ran.exception, SystemExit)
+    assert _said(ran, "each within 240 s")  # 30 s per episode, 8 episodes, 1 worker
+    assert _said(ran, f"failed: random_walk ({folders[0]}): RecursionError: maximum recursion")
+    assert _said(ran, "nearest_frontier: 8 episodes, 0 failed")
+    assert _episodes(_record(records, "nearest_frontier")) == 8
+    assert _said(ran, f"failed: broken ({broken}): SubmissionError")
+    failed = "error: 2 of 3 method(s) failed: random_walk (RecursionError), broken (Submission"
+    assert _said(ran, failed)
+    assert default_budget(480, 4) == 3600
+
+
+def test_a_method_over_its_budget_is_stopped_and_a_rerun_resumes_it(
+    env: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    rounds, ho = _tiny_round(env, tmp_path)
+    real = heldout_run.run_submission
+
+    def hangs_after_three(folder: Path, options, out: Path, **kwargs):
+        def progress(done: int, total: int, failed: int) -> None:
+            if done == 3:
+                time.sleep(600)
+
+        return real(folder, options, out, progress=progress, **kwargs)
+
+    env.setattr(heldout_run, "run_submission", hangs_after_three)
+    records, nf = tmp_path / "records", PACKAGE_ROOT / "baselines" / "nearest_frontier"
+    began = time.monotonic()
+    ran = _run(rounds, ho, records, nf, budget=3)
+    assert time.monotonic() - began < 30
+    assert ran.exit_code == 1, ran.output
+    out = _record(records, "nearest_frontier")
+    assert _said(ran, "failed: nearest_frontier")
+    assert _said(ran, "over its budget of 3 s: stopped after 3 of 8 episodes")
+    assert _said(ran, f"its partial record is kept in {out} (a rerun resumes it)")
+    assert _said(ran, "1 of 1 method(s) failed: nearest_frontier (over budget)")
+    assert _episodes(out) == 3 and read_provenance(out).sessions[-1].interrupted
+    env.setattr(heldout_run, "run_submission", real)
+    again = _run(rounds, ho, records, nf)
+    assert again.exit_code == 0, again.output
+    assert _episodes(out) == 8 and len(read_provenance(out).sessions) == 2
+
+
+def test_a_method_that_ignores_the_stop_is_killed_with_its_processes(
+    env: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    _tiny_round(env, tmp_path)
+    pid_file = tmp_path / "grandchild"
+
+    def deaf(folder: Path, *args, **kwargs):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        pid_file.write_text(str(subprocess.Popen(["sleep", "600"]).pid))
+        while True:
+            time.sleep(1)
+
+    env.setattr(heldout_run, "run_submission", deaf)
+    env.setattr(heldout_run, "STOP_GRACE_S", 0.5)
+    began = time.monotonic()
+    outcome = run_bounded(PACKAGE_ROOT / "baselines" / "nearest_frontier",
+                          load_dataset("tiny-v1-heldout-v1"), tmp_path / "records",
+                          isolated=False, workers=1, budget_s=1.0)  # fmt: skip
+    assert time.monotonic() - began < 20
+    assert outcome.cause == "over budget" and not outcome.ok
+    assert outcome.failure == "over its budget of 1 s: stopped"
+    grandchild = int(pid_file.read_text())
+    for _ in range(50):  # killed with the group; reaped by whoever adopted it
+        stat = Path(f"/proc/{grandchild}/stat")
+        if not stat.exists() or stat.read_text().split(") ")[1].startswith("Z"):
+            break
+        time.sleep(0.1)
+    else:
+        os.kill(grandchild, signal.SIGKILL)
+        pytest.fail("the method's own child outlived its stop")
+
+
+def test_without_fork_the_budget_stops_the_run_after_an_episode(
+    env: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    _tiny_round(env, tmp_path)
+    env.delattr(os, "fork")
+    nf, records = PACKAGE_ROOT / "baselines" / "nearest_frontier", tmp_path / "records"
+    ds = load_dataset("tiny-v1-heldout-v1")
+    stopped = run_bounded(nf, ds, records, isolated=False, workers=1, budget_s=0.0)
+    assert stopped.cause == "over budget" and stopped.record == _record(records, "nearest_frontier")
+    assert stopped.failure == "over its budget of 0 s: stopped after 1 of 8 episodes"
+    assert _episodes(_record(records, "nearest_frontier")) == 1
+    resumed = run_bounded(nf, ds, records, isolated=False, workers=1, budget_s=60.0)
+    assert resumed.ok and resumed.summary is not None and resumed.summary.already_done == 1
+    assert _episodes(_record(records, "nearest_frontier")) == 8
+
+
+def test_ctrl_c_stops_the_whole_loop(env: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    rounds, ho = _tiny_round(env, tmp_path)
+    parent = os.getpid()
+
+    def presses_ctrl_c(folder: Path, *args, **kwargs):
+        os.kill(parent, signal.SIGINT)  # as a terminal does: to the loop, not to the method
+        time.sleep(600)
+
+    env.setattr(heldout_run, "run_submission", presses_ctrl_c)
+    records = tmp_path / "records"
+    folders = [PACKAGE_ROOT / "baselines" / n for n in ("random_walk", "nearest_frontier")]
+    began = time.monotonic()
+    ran = _run(rounds, ho, records, *folders)
+    assert time.monotonic() - began < 30
+    assert ran.exit_code == 130, ran.output
+    assert _said(ran, f"stopped: Ctrl-C during {folders[0]}")
+    assert _said(ran, f"not run: {folders[1]}")
+    assert not _record(records, "nearest_frontier").exists()
 
 
 # -------------------------------------------------------------------------------- end to end

@@ -1,10 +1,11 @@
 """``mre-bench heldout``: held-out rounds, from the secret seed to the flag on the leaderboard.
 
 ``start`` opens a round (in ``leaderboard/heldout.toml``), ``build`` draws its maps outside the
-repository, ``run`` plays every method on them, ``score`` scores those records, ``site`` builds
-the leaderboard with them beside the public ones, ``reveal`` publishes a finished round's seed
-and ``verify`` rebuilds every revealed round. The seed is read from ``$MRE_HELDOUT_SEED`` and
-never printed. ``docs/heldout.md`` describes the process.
+repository, ``run`` plays every method on them (each within a wall-clock budget; one method's
+failure never stops the others), ``score`` scores those records, ``site`` builds the leaderboard
+with them beside the public ones, ``reveal`` publishes a finished round's seed and ``verify``
+rebuilds every revealed round. The seed is read from ``$MRE_HELDOUT_SEED`` and never printed; a
+seed already another round's is refused. ``docs/heldout.md`` describes the process.
 """
 
 from __future__ import annotations
@@ -57,7 +58,12 @@ def start(
     """Open the next round of a track from $MRE_HELDOUT_SEED: list it with its manifest digest."""
     from benchmark.dataset import DatasetError
     from benchmark.dataset.heldout import heldout_id, regenerate_digest, secret_seed
-    from benchmark.dataset.heldout_rounds import HeldoutRound, read_rounds, write_rounds
+    from benchmark.dataset.heldout_rounds import (
+        HeldoutRound,
+        read_rounds,
+        refuse_reused_seed,
+        write_rounds,
+    )
 
     path = _rounds_path(rounds)
     try:
@@ -65,7 +71,9 @@ def start(
         mine = [r for r in known.round if r.track == track]
         # A round listed without its digest is declared, not started: it is the one to start.
         number = len(mine) + (0 if mine and mine[-1].manifest_sha256 is None else 1)
-        digest = regenerate_digest(track, number, secret_seed())
+        seed = secret_seed()
+        refuse_reused_seed(known, heldout_id(track, number), seed, path)
+        digest = regenerate_digest(track, number, seed)
         new = HeldoutRound(id=heldout_id(track, number), track=track, started=_today(),
                            manifest_sha256=digest)  # fmt: skip
         write_rounds(known.replaced(new), path)
@@ -88,11 +96,13 @@ def build(
     from $MRE_HELDOUT_SEED; its manifest digest must be the one the rounds file lists."""
     from benchmark.dataset import DatasetError
     from benchmark.dataset.heldout import HeldoutError, build_heldout, secret_seed
+    from benchmark.dataset.heldout_rounds import read_rounds, refuse_reused_seed
 
     path = _rounds_path(rounds)
     try:
         r = _round(path, track, round_id)
         seed = int(r.seed) if r.seed is not None else secret_seed()
+        refuse_reused_seed(read_rounds(path), r.id, seed, path)
         ds = build_heldout(r.track, r.number, seed, out)
         digest = ds.manifest_sha256()
         if r.manifest_sha256 is not None and digest != r.manifest_sha256:
@@ -128,14 +138,26 @@ def run(
     isolated: Annotated[
         bool, typer.Option(help="Bundled baselines sandboxed too (contributed ones always are).")
     ] = False,
-    workers: Annotated[int, typer.Option(help="Worker processes per method.")] = 1,
+    workers: Annotated[int, typer.Option(min=1, help="Worker processes per method.")] = 1,
+    budget: Annotated[
+        float | None,
+        typer.Option(
+            min=0.001,
+            help="Wall-clock seconds per method, then it is stopped (default: 30 s per episode "
+            "of the round, over the workers).",
+        ),
+    ] = None,
 ) -> None:
-    """Run every method over a held-out round's full test protocol."""
+    """Run every method over a held-out round's full test protocol, each within a wall-clock
+    budget; a method that fails is reported and the others still run (exit 1 if any failed)."""
     from benchmark.dataset import DatasetError, load_dataset
-    from benchmark.harness.heldout_run import public_methods, run_heldout, use_dataset_root
-    from benchmark.harness.records import RecordError
-    from benchmark.harness.runner import RunError
-    from benchmark.harness.submission import SubmissionError
+    from benchmark.harness.heldout_run import (
+        default_budget,
+        public_methods,
+        run_bounded,
+        use_dataset_root,
+    )
+    from benchmark.harness.records import PROVENANCE_FILE, RecordError
 
     use_dataset_root(datasets)
     try:
@@ -144,17 +166,37 @@ def run(
         folders = submissions or public_methods(r.track, PACKAGE_ROOT / "submissions")
     except (DatasetError, RecordError) as exc:
         raise fail(str(exc)) from None
-    broken = 0
-    for folder in folders:
+    limit = default_budget(ds.n_episodes(), workers) if budget is None else budget
+    stdout.print(f"{ds.id}: {len(folders)} method(s), each within {limit:g} s", highlight=False)
+    outcomes = []
+    for i, folder in enumerate(folders):
         try:
-            summary = run_heldout(folder, ds, records, isolated, workers)
-        except (SubmissionError, DatasetError, RecordError, RunError) as exc:
-            err.print(styled("bold red", "error:", f" {folder}: {exc}"), highlight=False)
-            broken += 1
+            outcome = run_bounded(folder, ds, records, isolated, workers, limit)
+        except KeyboardInterrupt:
+            rest = ", ".join(str(f) for f in folders[i + 1 :]) or "none"
+            err.print(styled("bold red", "stopped:", f" Ctrl-C during {folder}; its record is "
+                             f"kept and a rerun resumes it; not run: {rest}"),
+                      highlight=False)  # fmt: skip
+            raise typer.Exit(130) from None
+        outcomes.append(outcome)
+        if outcome.ok:
+            assert outcome.summary is not None
+            stdout.print(f"{outcome.name}: {outcome.summary.total} episodes, "
+                         f"{outcome.summary.failed} failed, record {outcome.summary.out} "
+                         f"({outcome.elapsed_s:.0f} s)", highlight=False)  # fmt: skip
             continue
-        stdout.print(f"{folder.name}: {summary.total} episodes, {summary.failed} failed, record "
-                     f"{summary.out}", highlight=False)  # fmt: skip
-    if broken:
+        kept = (
+            f"its partial record is kept in {outcome.record} (a rerun resumes it)"
+            if outcome.record is not None and (outcome.record / PROVENANCE_FILE).exists()
+            else "nothing recorded"
+        )
+        err.print(styled("bold red", "failed:", f" {outcome.name} ({folder}): {outcome.failure};"
+                         f" {kept}"), highlight=False)  # fmt: skip
+    failed = [o for o in outcomes if not o.ok]
+    if failed:
+        which = ", ".join(f"{o.name} ({o.cause})" for o in failed)
+        err.print(styled("bold red", "error:", f" {len(failed)} of {len(outcomes)} method(s) "
+                         f"failed: {which}"), highlight=False)  # fmt: skip
         raise typer.Exit(1)
 
 
@@ -223,8 +265,14 @@ def reveal(
     rounds: RoundsOption = None,
 ) -> None:
     """Publish a round's seed once the next has started: it must rebuild the listed digest."""
-    from benchmark.dataset.heldout import HeldoutError, parse_seed, secret_seed
-    from benchmark.dataset.heldout_rounds import check_revealed, read_rounds, write_rounds
+    from benchmark.dataset import DatasetError
+    from benchmark.dataset.heldout import parse_seed, secret_seed
+    from benchmark.dataset.heldout_rounds import (
+        check_revealed,
+        read_rounds,
+        refuse_reused_seed,
+        write_rounds,
+    )
 
     path = _rounds_path(rounds)
     try:
@@ -232,9 +280,10 @@ def reveal(
         known = read_rounds(path)
         r = known.find(round_id, path)
         check_revealed(r, value, path)
+        refuse_reused_seed(known, r.id, value, path)
         write_rounds(known.replaced(r.model_copy(update={"seed": str(value),
                                                          "revealed": _today()})), path)  # fmt: skip
-    except HeldoutError as exc:
+    except DatasetError as exc:
         raise fail(str(exc)) from None
     stdout.print(f"round {round_id}: seed revealed in {path}; it rebuilds the listed manifest")
 
@@ -242,15 +291,17 @@ def reveal(
 @app.command()
 def verify(rounds: RoundsOption = None) -> None:
     """Rebuild every revealed round from its seed and check its manifest digest."""
-    from benchmark.dataset.heldout import HeldoutError
-    from benchmark.dataset.heldout_rounds import check_revealed, read_rounds
+    from benchmark.dataset import DatasetError
+    from benchmark.dataset.heldout_rounds import check_revealed, read_rounds, refuse_reused_seed
 
     path = _rounds_path(rounds)
     try:
-        revealed = [r for r in read_rounds(path).round if r.seed is not None]
+        known = read_rounds(path)
+        revealed = [r for r in known.round if r.seed is not None]
         for r in revealed:
             check_revealed(r, None, path)
+            refuse_reused_seed(known, r.id, int(r.seed or 0), path)
             stdout.print(f"{r.id}: the revealed seed rebuilds manifest {r.manifest_sha256}")
-    except HeldoutError as exc:
+    except DatasetError as exc:
         raise fail(str(exc)) from None
     stdout.print(f"{len(revealed)} revealed round(s) reproduced")

@@ -4,6 +4,12 @@ Each round names its id, its track, when it started, the sha256 of its manifest 
 it starts: the records of the round pin it, and a seed of 60 bits or more cannot be recovered
 from it), and once the next round has started its revealed seed. A revealed seed is checked by
 building the round again (:func:`check_revealed`): the manifest must have the listed digest.
+
+A seed serves one round only (:func:`refuse_reused_seed`): the same seed draws the same maps, and
+a revealed round's maps are public. The file never holds a round's seed before it is revealed, so
+reuse is found as the rounds themselves prove their seeds: a revealed seed is compared, and an
+unrevealed round is built again from the new seed, which is its seed only if the manifest
+has the round's listed digest.
 """
 
 from __future__ import annotations
@@ -144,3 +150,26 @@ def check_revealed(
             f"'manifest_sha256' is {r.manifest_sha256[:12]}...; not this round's seed"
         )
     return digest
+
+
+def refuse_reused_seed(
+    rounds: HeldoutRounds, round_id: str, seed: int, where: Path | str = ROUNDS_FILE
+) -> None:
+    """Raise :class:`HeldoutError` naming ``where`` and the other round when ``seed`` is already
+    the seed of a round other than ``round_id``: a revealed one's (compared) or a started one's
+    (its round built again from ``seed`` has its listed manifest digest; a build per such round,
+    under a second for a track of usar-v1's size)."""
+    for r in rounds.round:
+        if r.id == round_id:
+            continue
+        if r.seed is not None:
+            used = int(r.seed) == seed
+        elif r.manifest_sha256 is not None:
+            used = regenerate_digest(r.track, r.number, seed) == r.manifest_sha256
+        else:  # declared, not started: no seed yet
+            continue
+        if used:
+            raise HeldoutError(
+                f"{where}: round {round_id!r}: this seed is already round {r.id!r}'s (the same "
+                "seed draws the same maps, which may be public); make a new seed (docs/heldout.md)"
+            )
