@@ -15,7 +15,7 @@ from benchmark import PACKAGE_ROOT
 from benchmark.dataset import load_dataset
 from benchmark.harness.conformance import CHECK_STEPS
 from benchmark.harness.pr_check import check_pull_request, main
-from benchmark.harness.pr_scope import code_folder, pull_request_scope
+from benchmark.harness.pr_scope import Change, code_folder, pull_request_scope
 from benchmark.harness.records import EPISODES_FILE
 from benchmark.harness.runner import default_options, run_submission
 
@@ -101,6 +101,44 @@ def test_the_scope_is_one_submission_folder_and_nothing_else() -> None:
     assert two.folder is None
     assert len(two.refused) == 3
     assert all("changes submissions/mine/, submissions/other/" in r for r in two.refused)
+
+
+def test_the_scope_refuses_removals_a_baselines_records_and_caches() -> None:
+    def refused(*changed: Change) -> list[str]:
+        return pull_request_scope(list(changed), baselines={"walker"}).refused
+
+    # A bundled baseline's records, however they change: maintainers re-make them.
+    baseline = refused(Change("submissions/walker/runs/usar-v1-test/episodes.jsonl"))
+    assert len(baseline) == 1
+    assert "holds the records of the bundled baseline baselines/walker/" in baseline[0]
+    assert "re-made by maintainers" in baseline[0]
+    assert refused(Change("submissions/walker/runs/usar-v1-test/provenance.json", "D"))
+    # Removing a method, or any file of a record; other deletions in the method are its own.
+    gone = refused(
+        Change("submissions/mine/submission.toml", "D"),
+        Change("submissions/mine/policy.py", "D"),
+        Change("submissions/mine/runs/usar-v1-test/timings.jsonl", "D"),
+    )
+    assert [r.split(":")[0] for r in gone] == [
+        "submissions/mine/submission.toml",
+        "submissions/mine/runs/usar-v1-test/timings.jsonl",
+    ]
+    assert "removes the method submissions/mine/" in gone[0]
+    assert "the run record submissions/mine/runs/usar-v1-test/" in gone[1]
+    assert refused(Change("submissions/mine/old_weights.pt", "D")) == []
+    # Caches anywhere in the folder, added or changed; deleting one is welcome.
+    caches = [
+        "submissions/mine/__pycache__/policy.make_policy-12.py311.nbi",
+        "submissions/mine/__pycache__/policy.make_policy-12.py311.1.nbc",
+        "submissions/mine/policy.cpython-311.pyc",
+        "submissions/mine/kernels/plan.NBI",
+        "submissions/mine/__pycache__/notes.txt",
+    ]
+    for path in caches:
+        (line,) = refused(Change(path, "A"))
+        assert line.startswith(f"{path}: a compiled cache") and "outside the code digest" in line
+    assert refused(Change(caches[0], "D")) == []
+    assert refused(Change("submissions/mine/policy.py", "A")) == []
 
 
 def test_a_baseline_record_is_checked_against_the_baseline_code(tmp_path: Path) -> None:
@@ -252,18 +290,92 @@ def test_a_folder_whose_name_is_not_the_manifest_name_fails(
     assert "field 'name' is 'tiny', but the folder is 'other'" in out
 
 
-def test_a_removed_submission_is_reported_not_failed(
+def test_deleting_a_method_is_refused(
     tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     repo, _ = make_repo(tmp_path / "repo")
-    folder = add_submission(repo, recorded, with_record=False)
+    folder = add_submission(repo, recorded)
     commit(repo, "add tiny")
     base = git(repo, "rev-parse", "HEAD")
     shutil.rmtree(folder)
     commit(repo, "remove tiny")
     code, out = pr_check(repo, base, capsys)
-    assert code == 0
-    assert f"REMOVED submissions/{NAME}" in out
+    assert code == 1
+    assert "REMOVED" not in out and "nothing to check" not in out
+    assert (
+        f"refused submissions/{NAME}/submission.toml: deleting the manifest removes the method "
+        f"submissions/{NAME}/; withdrawing a method is a maintainer's change" in out
+    )
+    for rel in ("episodes.jsonl", "provenance.json", "timings.jsonl"):
+        path = f"submissions/{NAME}/runs/usar-v1-test/{rel}"
+        assert f"refused {path}: deletes a file of the run record" in out
+
+
+def test_deleting_another_methods_record_is_refused(
+    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    repo, _ = make_repo(tmp_path / "repo")
+    folder = add_submission(repo, recorded)
+    (folder / "runs" / "floorplan-v1-test").mkdir()
+    (folder / "runs" / "floorplan-v1-test" / EPISODES_FILE).write_text("{}\n")
+    commit(repo, "add tiny, on two tracks")
+    base = git(repo, "rev-parse", "HEAD")
+    shutil.rmtree(folder / "runs" / "floorplan-v1-test")  # tiny vanishes from that track
+    commit(repo, "drop tiny's floorplan record")
+    code, out = pr_check(repo, base, capsys)
+    assert code == 1
+    assert (
+        f"refused submissions/{NAME}/runs/floorplan-v1-test/{EPISODES_FILE}: deletes a file of "
+        f"the run record submissions/{NAME}/runs/floorplan-v1-test/" in out
+    )
+    assert "ok manifest" not in out  # refused before any of it is checked
+
+
+def test_a_pull_request_touching_only_a_baselines_records_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    repo, _ = make_repo(tmp_path / "repo")
+    (repo / "baselines" / "walker_x").mkdir(parents=True)
+    (repo / "baselines" / "walker_x" / "submission.toml").write_text("")
+    record = repo / "submissions" / "walker_x" / "runs" / "usar-v1-test"
+    record.mkdir(parents=True)
+    (record / EPISODES_FILE).write_text("{}\n")
+    commit(repo, "a baseline and its record")
+    base = git(repo, "rev-parse", "HEAD")
+    (record / EPISODES_FILE).write_text("{}\n{}\n")  # re-made under other limits, say
+    commit(repo, "a worse reference")
+    code, out = pr_check(repo, base, capsys)
+    assert code == 1
+    assert (
+        f"refused submissions/walker_x/runs/usar-v1-test/{EPISODES_FILE}: submissions/walker_x/ "
+        "holds the records of the bundled baseline baselines/walker_x/; bundled baselines' "
+        "records are re-made by maintainers" in out
+    )
+    # The bundled baselines of the checker itself are reserved too, whatever the repository has.
+    ours = repo / "submissions" / "nearest_frontier" / "runs" / "usar-v1-test"
+    ours.mkdir(parents=True)
+    (ours / EPISODES_FILE).write_text("{}\n")
+    commit(repo, "and a record of Nearest Frontier")
+    code, out = pr_check(repo, base, capsys)
+    assert code == 1
+    assert "the bundled baseline baselines/nearest_frontier/" in out
+
+
+def test_a_committed_numba_cache_is_refused(
+    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    repo, base = make_repo(tmp_path / "repo")
+    folder = add_submission(repo, recorded)
+    cache = folder / "__pycache__" / "policy.plan-12.py311.nbi"
+    cache.parent.mkdir()
+    cache.write_bytes(b"\x80\x04N.")
+    git(repo, "add", "-f", str(cache))  # past the .gitignore, as a contributor could
+    commit(repo, "add tiny, with its warm cache")
+    code, out = pr_check(repo, base, capsys)
+    assert code == 1
+    rel = cache.relative_to(repo).as_posix()
+    assert f"refused {rel}: a compiled cache" in out and "outside the code digest" in out
+    assert "ok manifest" not in out
 
 
 # ------------------------------------------------------------------------------ what may change
@@ -329,8 +441,10 @@ def test_a_submission_named_after_a_bundled_baseline_fails(
     code, out = pr_check(repo, base, capsys)
     assert code == 1
     assert (
-        "the name 'nearest_frontier' is the bundled baseline baselines/nearest_frontier/'s" in out
+        "refused submissions/nearest_frontier/submission.toml: submissions/nearest_frontier/ "
+        "holds the records of the bundled baseline baselines/nearest_frontier/" in out
     )
+    assert "a contributed method takes a name of its own" in out
 
 
 # ------------------------------------------------------------------------------ forged verdicts

@@ -8,10 +8,12 @@ import json
 import os
 import shutil
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from benchmark.dataset import load_dataset
+from benchmark.harness import sandbox
 from benchmark.harness.records import (
     EPISODES_FILE,
     PROVENANCE_FILE,
@@ -21,7 +23,7 @@ from benchmark.harness.runner import default_options, run_submission
 from benchmark.harness.submission import SubmissionError, code_digest, digest_files
 from benchmark.harness.verify import inspect_record
 from benchmark.scoring.scores import Scores, score
-from benchmark.scoring.trust import Digests, record_problems
+from benchmark.scoring.trust import Digests, limit_problems, record_problems
 
 ROOT = Path(__file__).resolve().parents[1]
 LIMIT = 6
@@ -39,10 +41,10 @@ def make_method(where: Path, name: str, folder_name: str | None = None) -> Path:
     return folder
 
 
-def record(code: Path, subs: Path, as_dir: str | None = None) -> Path:
-    """A --limit record of ``code`` in ``subs/<as_dir>/runs/usar-v1-test``."""
+def record(code: Path, subs: Path, as_dir: str | None = None, **options: Any) -> Path:
+    """A --limit record of ``code`` in ``subs/<as_dir>/runs/usar-v1-test``, with ``options``."""
     out = subs / (as_dir or code.name) / "runs" / "usar-v1-test"
-    run_submission(code, default_options(load_dataset("usar-v1"), limit=LIMIT), out)
+    run_submission(code, default_options(load_dataset("usar-v1"), limit=LIMIT, **options), out)
     return out
 
 
@@ -180,6 +182,47 @@ def test_code_changed_after_the_record_is_refused_docs_are_not(tmp_path: Path) -
     (code / "linked.py").symlink_to(code / "policy.py")
     (problem,) = reasons(score(tmp_path / "subs"), "walker/runs/usar-v1-test")
     assert f"{code / 'linked.py'}: a symlink" in problem
+
+
+def test_a_record_made_under_other_limits_is_refused_naming_each(tmp_path: Path) -> None:
+    # In process the limits bind nothing, so the record is otherwise genuine: only its options
+    # say that it was not made under the protocol's limits.
+    limits = {"decision_timeout": 0.5, "memory_mb": 1, "setup_timeout": 600.0}
+    run = record(ROOT / "baselines" / "nearest_frontier", tmp_path / "subs", **limits)
+    prov = run / PROVENANCE_FILE
+    protocol = {"decision_timeout": 10.0, "memory_mb": 4096, "setup_timeout": 120.0}
+    assert reasons(score(tmp_path / "subs"), "nearest_frontier/runs/usar-v1-test") == [
+        f"{prov}: field 'options.{name}' is {value!r}, the protocol's is {protocol[name]!r}: a "
+        "record made under other limits is not scored"
+        for name, value in limits.items()
+    ]
+    # Hand-editing the provenance to lift a limit is refused too (None: no memory limit at all).
+    data = json.loads(prov.read_text())
+    data["options"].update(decision_timeout=10.0, memory_mb=None, setup_timeout=120.0)
+    prov.write_text(json.dumps(data))
+    assert reasons(score(tmp_path / "subs"), "nearest_frontier/runs/usar-v1-test") == [
+        f"{prov}: field 'options.memory_mb' is None, the protocol's is 4096: a record made under "
+        "other limits is not scored"
+    ]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(sandbox.sandbox_problem() is not None, reason="needs the sandbox")
+def test_nearest_frontier_starved_of_memory_is_refused(tmp_path: Path) -> None:
+    # The issue's sabotage: `run --isolated --memory-mb 1` fails every episode at once, and such
+    # a record replays identically; every other check passes it, so without the limit check
+    # the reference would be scored at T_max and no coverage.
+    run = record(
+        ROOT / "baselines" / "nearest_frontier", tmp_path / "subs", isolated=True, memory_mb=1
+    )
+    lines, _ = read_episodes(run)
+    assert len(lines) == LIMIT and all(line.error for line in lines)
+    check = inspect_record(run)
+    assert record_problems(check, Digests()) == limit_problems(check)
+    assert reasons(score(tmp_path / "subs"), "nearest_frontier/runs/usar-v1-test") == [
+        f"{run / PROVENANCE_FILE}: field 'options.memory_mb' is 1, the protocol's is 4096: a "
+        "record made under other limits is not scored"
+    ]
 
 
 # ------------------------------------------------------------------------------ the digest

@@ -28,7 +28,8 @@ from benchmark.harness.conformance import check_submission
 from benchmark.harness.pr_scope import (
     PRCheckError,
     baseline_name_taken,
-    changed_files,
+    bundled_baselines,
+    changes,
     code_folder,
     pull_request_scope,
 )
@@ -51,7 +52,8 @@ class SubmissionVerdict:
     passed: list[str] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
     removed: bool = False
-    """The pull request deletes the folder: nothing is left to check."""
+    """Nothing is left of the folder's code (a folder that was neither a method nor a bundled
+    baseline's records): nothing to check. Deleting a method or a record is refused before."""
 
     @property
     def ok(self) -> bool:
@@ -154,7 +156,8 @@ def check_pull_request(
 ) -> PullRequestVerdict:
     """Check the pull request from ``base`` to ``HEAD`` in ``repo``: its scope, then its folder."""
     repo = repo.resolve()
-    scope = pull_request_scope(changed_files(base, repo))
+    # A bundled baseline's name is reserved whether the checker's tree or the pull request's has it.
+    scope = pull_request_scope(changes(base, repo), bundled_baselines(PACKAGE_ROOT, repo))
     verdict = PullRequestVerdict(refused=scope.refused)
     if scope.folder is not None and not scope.refused:
         verdict.submission = check_changed(scope.folder, repo, dataset, log, progress)
@@ -169,7 +172,10 @@ def summary(verdict: PullRequestVerdict) -> str:
     if verdict.refused:
         lines = [f"FAIL the pull request changes {len(verdict.refused)} path(s) it may not:"]
         lines.extend(f"  refused {r}" for r in verdict.refused)
-        lines.append("a pull request of a method changes only its folder submissions/<name>/")
+        lines.append(
+            "a pull request of a method changes only its folder submissions/<name>/, and removes"
+            " neither the method nor a record"
+        )
         return "\n".join(lines)
     v = verdict.submission
     if v is None:

@@ -4,7 +4,26 @@ A contribution is one folder, ``submissions/<name>/``: its code and the run reco
 run`` made of it. A pull request that changes a submission folder and anything else (a file at
 the top level, ``submissions/README.md``, another method's folder or records, ``leaderboard/``,
 ``benchmark/``, ``baselines/``) is refused, each such path named: nothing outside the folder may
-ride along with a contribution the check passes.
+ride along with a contribution the check passes. Inside the one folder, these are refused too,
+each path with why (the changes come from ``git diff --name-status``, so deletions are seen):
+
+- **a bundled baseline's records**: any change under ``submissions/<name>/`` where ``<name>`` is
+  a bundled baseline (``baselines/<name>/submission.toml``, in the checker's tree or the pull
+  request's); maintainers re-make those records, and a pull request could otherwise replace the
+  reference's with a worse one;
+- **removing a method**: deleting its manifest ``submissions/<name>/submission.toml`` (so
+  deleting the whole folder too); withdrawing a method is a maintainer's change;
+- **removing a record or part of one**: deleting any file under ``submissions/<name>/runs/``. A
+  record is re-made in place (``mre-bench run --out`` the same folder rewrites its files), never
+  removed by a pull request: the check cannot tell a method's author from anyone else, and a
+  missing record drops the method from that track;
+- **compiled caches**: adding or changing a file under ``__pycache__/`` or one named ``*.pyc``,
+  ``*.pyo`` or numba's ``*.nbi`` / ``*.nbc``. They are outside the code digest, yet the code
+  loads them, so they could change what the method does with the digest unchanged.
+
+Deleting other files of a method whose manifest stays (old code, old weights, a README) is
+allowed: what is left must still pass the conformance check, and every record left must replay
+identically with it.
 
 A pull request that changes no submission folder is not a submission (a maintainer's change to
 the package, the baselines or the site): the check has nothing to say about it, the workflow does
@@ -14,14 +33,18 @@ not run on it (it triggers on ``submissions/**``), and people review it.
 from __future__ import annotations
 
 import subprocess
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
 from benchmark import PACKAGE_ROOT
-from benchmark.harness.submission import MANIFEST_NAME
+from benchmark.harness.submission import MANIFEST_NAME, RECORDS_FOLDER
 
 SUBMISSIONS = "submissions"
 BASELINES = "baselines"
+CACHE_FOLDER = "__pycache__"
+CACHE_SUFFIXES = (".pyc", ".pyo", ".nbi", ".nbc")
+"""Python's bytecode and numba's cache index and data."""
 
 _WHY = {
     "leaderboard": "the site is built by maintainers from verified records",
@@ -35,6 +58,20 @@ class PRCheckError(Exception):
     """The check itself could not run (no git, an unknown base ref)."""
 
 
+@dataclass(frozen=True)
+class Change:
+    """One path a pull request changes."""
+
+    path: str
+    """Relative to the repository, POSIX."""
+    status: str = "M"
+    """git's letter: ``A`` added, ``M`` modified, ``D`` deleted, ``T`` type changed."""
+
+    @property
+    def deleted(self) -> bool:
+        return self.status == "D"
+
+
 @dataclass
 class Scope:
     """The submission folder a pull request changes, and what it may not change."""
@@ -45,11 +82,13 @@ class Scope:
     """One line per refused path: the path, then why."""
 
 
-def changed_files(base: str, repo: Path = PACKAGE_ROOT) -> list[str]:
-    """Paths (relative, POSIX) changed between the merge base of ``base`` and ``HEAD``."""
+def changes(base: str, repo: Path = PACKAGE_ROOT) -> list[Change]:
+    """Every path changed between the merge base of ``base`` and ``HEAD``, with its status (a
+    rename is a deletion and an addition)."""
+    diff = ["git", "-C", str(repo), "diff", "--name-status", "--no-renames", "-z"]
     try:
         done = subprocess.run(
-            ["git", "-C", str(repo), "diff", "--name-only", "--no-renames", "-z", f"{base}...HEAD"],
+            [*diff, f"{base}...HEAD"],
             capture_output=True,
             check=False,
         )
@@ -58,7 +97,21 @@ def changed_files(base: str, repo: Path = PACKAGE_ROOT) -> list[str]:
     if done.returncode != 0:
         message = done.stderr.decode(errors="replace").strip()
         raise PRCheckError(f"git diff {base}...HEAD in {repo} failed: {message}")
-    return [p for p in done.stdout.decode().split("\0") if p]
+    # -z --name-status: a status letter, then its path, each ended by NUL.
+    fields = done.stdout.decode().split("\0")[:-1]
+    return [Change(path, status[0]) for status, path in zip(fields[::2], fields[1::2], strict=True)]
+
+
+def changed_files(base: str, repo: Path = PACKAGE_ROOT) -> list[str]:
+    """Paths (relative, POSIX) changed between the merge base of ``base`` and ``HEAD``, the
+    deleted ones included."""
+    return [c.path for c in changes(base, repo)]
+
+
+def bundled_baselines(*repos: Path) -> set[str]:
+    """Names of the bundled baselines (``baselines/<name>/submission.toml``) of any of
+    ``repos``."""
+    return {p.parent.name for repo in repos for p in (repo / BASELINES).glob(f"*/{MANIFEST_NAME}")}
 
 
 def submission_folder(path: str) -> Path | None:
@@ -69,17 +122,64 @@ def submission_folder(path: str) -> Path | None:
     return None
 
 
-def pull_request_scope(changed: list[str]) -> Scope:
+def is_cache(path: str) -> bool:
+    """A compiled cache: inside ``__pycache__/``, or bytecode or a numba cache file."""
+    pure = PurePosixPath(path)
+    return CACHE_FOLDER in pure.parts or pure.suffix.lower() in CACHE_SUFFIXES
+
+
+def _refusal(change: Change, folder: Path, baselines: Collection[str]) -> str | None:
+    """Why a path inside ``folder`` may not change like this whatever else changes, or None."""
+    path, name = change.path, folder.name
+    inside = PurePosixPath(path).parts[2:]
+    if name in baselines:
+        return (
+            f"{path}: {folder.as_posix()}/ holds the records of the bundled baseline "
+            f"{BASELINES}/{name}/; bundled baselines' records are re-made by maintainers (a "
+            "contributed method takes a name of its own)"
+        )
+    if change.deleted and inside == (MANIFEST_NAME,):
+        return (
+            f"{path}: deleting the manifest removes the method {folder.as_posix()}/; "
+            "withdrawing a method is a maintainer's change"
+        )
+    if change.deleted and len(inside) >= 3 and inside[0] == RECORDS_FOLDER:
+        record = folder / RECORDS_FOLDER / inside[1]
+        return (
+            f"{path}: deletes a file of the run record {record.as_posix()}/; a record is re-made "
+            "in place (`mre-bench run --out` the same folder), removing one is a maintainer's "
+            "change"
+        )
+    if not change.deleted and is_cache(path):
+        return (
+            f"{path}: a compiled cache (__pycache__/, *.pyc, numba's *.nbi/*.nbc) is outside the "
+            "code digest yet loaded by the code, so it could change what the method does "
+            "unseen; do not commit caches"
+        )
+    return None
+
+
+def pull_request_scope(
+    changed: Sequence[str | Change], baselines: Collection[str] | None = None
+) -> Scope:
     """The one submission folder the changed paths lie in, and every path refused: those
-    outside it, or every path of each folder when several submission folders change."""
-    by_folder: dict[Path, list[str]] = {}
+    outside it, those its rules refuse (a bundled baseline's records, a deleted manifest or
+    record file, a cache), or every path of each folder when several submission folders change.
+
+    A plain path counts as modified. ``baselines``: the bundled baselines' names (default: this
+    package's, :func:`bundled_baselines`).
+    """
+    if baselines is None:
+        baselines = bundled_baselines(PACKAGE_ROOT)
+    by_folder: dict[Path, list[Change]] = {}
     outside = []
-    for path in changed:
-        folder = submission_folder(path)
+    for item in changed:
+        change = Change(item) if isinstance(item, str) else item
+        folder = submission_folder(change.path)
         if folder is None:
-            outside.append(path)
+            outside.append(change.path)
         else:
-            by_folder.setdefault(folder, []).append(path)
+            by_folder.setdefault(folder, []).append(change)
     if not by_folder:
         return Scope()  # not a submission: nothing for this check to pass or refuse
     scope = Scope(folder=min(by_folder) if len(by_folder) == 1 else None)
@@ -87,13 +187,17 @@ def pull_request_scope(changed: list[str]) -> Scope:
         top = PurePosixPath(path).parts[0] if "/" in path else ""
         why = _WHY.get(top, "outside the submission's folder")
         scope.refused.append(f"{path}: {why}")
-    if len(by_folder) > 1:
-        names = ", ".join(f"{f.as_posix()}/" for f in sorted(by_folder))
-        for folder in sorted(by_folder):
-            scope.refused.extend(
-                f"{path}: one pull request contributes one method, this one changes {names}"
-                for path in by_folder[folder]
-            )
+    names = ", ".join(f"{f.as_posix()}/" for f in sorted(by_folder))
+    for folder in sorted(by_folder):
+        for change in by_folder[folder]:
+            refusal = _refusal(change, folder, baselines)
+            if refusal is None and len(by_folder) > 1:
+                refusal = (
+                    f"{change.path}: one pull request contributes one method, this one changes "
+                    f"{names}"
+                )
+            if refusal is not None:
+                scope.refused.append(refusal)
     return scope
 
 

@@ -39,7 +39,12 @@ from benchmark.scoring.score_models import (
 )
 from benchmark.scoring.seeds import rank_runs, runs_iqm_ci, runs_mean_ci, runs_paired
 from benchmark.scoring.stats import Estimate
-from benchmark.scoring.trust import Digests, missing_provenance, record_problems
+from benchmark.scoring.trust import (
+    PROTOCOL_LIMITS,
+    Digests,
+    missing_provenance,
+    record_problems,
+)
 from benchmark.sim.metrics import EpisodeMetrics, step_distances
 from benchmark.sim.trajectory import Trajectory
 from benchmark.validation import format_errors
@@ -164,8 +169,8 @@ def _refusals(check: RecordCheck) -> list[str]:
     asked = check.provenance.options.model_copy(
         update={
             "isolated": False,
-            "decision_timeout": full.decision_timeout,
-            "memory_mb": full.memory_mb,
+            # Not a subset: limits that differ are trust.limit_problems', each named.
+            **{name: getattr(full, name) for name in PROTOCOL_LIMITS},
             "training_run": None,  # each run plays the full protocol
         }
     )

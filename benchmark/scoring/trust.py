@@ -3,9 +3,10 @@
 A record's files are written by whoever made the run, so nothing in them is taken on its word:
 the submission folder the provenance names must still have the recorded code digest and
 manifest; the record's folder, the code folder and the manifest must agree on the method's
-name; a bundled baseline's name belongs to the folder under ``baselines/`` alone; and every
-episode's metrics must be those its recorded trajectory gives. Replaying episodes (``verify``)
-is what checks the trajectories themselves; these checks need no submission code to run.
+name; a bundled baseline's name belongs to the folder under ``baselines/`` alone; the record's
+limits (:data:`PROTOCOL_LIMITS`) must be the protocol's; and every episode's metrics must be
+those its recorded trajectory gives. Replaying episodes (``verify``) is what checks the
+trajectories themselves; these checks need no submission code to run.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 from benchmark import PACKAGE_ROOT
 from benchmark.api.protocol import Rules
 from benchmark.harness.records import EPISODES_FILE, PROVENANCE_FILE, EpisodeLine
+from benchmark.harness.run_plan import default_options
 from benchmark.harness.submission import MANIFEST_NAME, SubmissionError, code_digest, read_manifest
 from benchmark.harness.verify import RecordCheck, resolve_submission
 from benchmark.sim.metrics import episode_metrics
@@ -25,6 +27,12 @@ from benchmark.sim.trajectory import Trajectory
 BASELINES = PACKAGE_ROOT / "baselines"
 """Bundled methods: a record named after one of these folders must be made from it."""
 RUNS = "runs"
+PROTOCOL_LIMITS = ("decision_timeout", "memory_mb", "setup_timeout")
+"""The options of a record that bound its policies (``RunOptions``): a record made under other
+values is not the protocol's, even when it replays identically. A tighter limit can fail every
+episode of a method (``--memory-mb 1`` fails each at step 1, and replays so), a looser one gives
+it more than others had. Compared whether the run was isolated or not: a replay in the sandbox
+(the pull-request check, the leaderboard's) applies the record's own limits."""
 
 
 def missing_provenance(folder: Path) -> str | None:
@@ -59,7 +67,26 @@ class Digests:
 
 def record_problems(check: RecordCheck, digests: Digests) -> list[str]:
     """Every reason not to trust a parsed record, each naming the file and what is wrong."""
-    return [*_name_problems(check), *_code_problems(check, digests), *metric_problems(check)]
+    return [
+        *_name_problems(check),
+        *_code_problems(check, digests),
+        *limit_problems(check),
+        *metric_problems(check),
+    ]
+
+
+def limit_problems(check: RecordCheck) -> list[str]:
+    """One reason per limit of :data:`PROTOCOL_LIMITS` whose recorded value is not the
+    protocol's (``default_options``): the file, the field, its value and the protocol's."""
+    recorded = check.provenance.options
+    protocol = default_options(check.dataset, recorded.split)
+    where = check.folder / PROVENANCE_FILE
+    return [
+        f"{where}: field 'options.{name}' is {getattr(recorded, name)!r}, the protocol's is "
+        f"{getattr(protocol, name)!r}: a record made under other limits is not scored"
+        for name in PROTOCOL_LIMITS
+        if getattr(recorded, name) != getattr(protocol, name)
+    ]
 
 
 def _name_problems(check: RecordCheck) -> list[str]:
