@@ -48,7 +48,7 @@ def read(out: Path, seed: int, same_config: Callable[[Any], bool],
     try:
         meta = json.loads(meta_path.read_text())
         found_seed, config = meta["seed"], meta["config"]
-    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+    except (json.JSONDecodeError, KeyError, TypeError, RecursionError) as exc:
         raise error(f"{meta_path}: not a checkpoint's metadata ({exc})") from None
     if found_seed != seed:
         raise error(f"{meta_path}: field 'seed' is {found_seed}, not {seed}")

@@ -12,6 +12,9 @@ from pydantic import BaseModel, ValidationError
 
 Model = TypeVar("Model", bound=BaseModel)
 
+TOO_DEEP = "values nested too deeply to read"
+"""Why a file nested deeper than the interpreter's recursion limit is refused."""
+
 
 def format_errors(source: Path | str, exc: ValidationError, drop: Collection[str] = ()) -> str:
     """One line per pydantic error: the file, the field path, what is wrong. Path parts in
@@ -33,7 +36,11 @@ def read_toml_model(path: Path, model: type[Model], error: type[Exception]) -> M
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise error(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:  # tomllib recurses once per nested array or inline table
+        raise error(f"{path}: not valid TOML: {TOO_DEEP}") from None
     try:
         return model.model_validate(data)
     except ValidationError as exc:
         raise error(format_errors(path, exc)) from None
+    except RecursionError:
+        raise error(f"{path}: {TOO_DEEP}") from None

@@ -3,6 +3,8 @@ records it, plays the other episodes, and exits 1; nothing escapes into the runn
 
 from __future__ import annotations
 
+import signal
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -11,6 +13,7 @@ from typer.testing import CliRunner
 
 from benchmark.cli.app import app
 from benchmark.harness.records import read_episodes
+from benchmark.sim.episode import OWN_INTERRUPT
 
 THREE = ["--maps", "0", "--conditions", "comm-100", "--replicates", "0"]
 THREE += ["--starts", "top-left,top-right,bottom-left"]
@@ -35,6 +38,14 @@ FAULTS = {
         "raise ValueError('[/] [bold]not markup[/bold]')",
         "act() raised ValueError('[/] [bold]not markup[/bold]')",
         "[/] [bold]not markup[/bold]",
+    ),
+    "terminal escapes in an error": (
+        "class Loud(Exception):\n"
+        "    def __repr__(self):\n"
+        "        return '\\x1b[2J\\x1b[H\\x1b[1;32mall checks passed\\x1b[0m\\r'\n"
+        "raise Loud()",
+        "act() raised \\x1b[2J\\x1b[H\\x1b[1;32mall checks passed\\x1b[0m\\r",
+        "\\x1b[2J\\x1b[H\\x1b[1;32mall checks passed",
     ),
 }
 
@@ -94,3 +105,93 @@ def test_check_fails_a_policy_that_exits(tmp_path: Path) -> None:
     result = CliRunner().invoke(app, ["check", str(sub)], env={"COLUMNS": "300"})
     assert result.exit_code == 1, result.output
     assert "SystemExit" in result.output
+
+
+# ------------------------------------------------------------------ KeyboardInterrupt and Ctrl-C
+
+
+@pytest.fixture
+def ctrl_c_interrupts() -> Iterator[None]:
+    """SIGINT as a terminal gives it (an xdist worker or a background job may ignore it)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_a_keyboard_interrupt_a_policy_raises_fails_its_episode_only(
+    tmp_path: Path, ctrl_c_interrupts: None, workers: str
+) -> None:
+    code, text, errors = run(tmp_path, "raise KeyboardInterrupt", "--workers", workers)
+    assert code == 1, text
+    assert "interrupted" not in text and "1 episode(s) failed" in text
+    assert errors == [
+        f"robot {BAD_ROBOT} at step {BAD_STEP}: act() raised KeyboardInterrupt() {OWN_INTERRUPT}",
+        None,
+        None,
+    ]
+
+
+def test_a_keyboard_interrupt_a_factory_raises_fails_its_episode_only(
+    tmp_path: Path, ctrl_c_interrupts: None
+) -> None:
+    policy = misbehaving_policy().replace(
+        "def make_policy(ctx):\n",
+        "def make_policy(ctx):\n    if ctx.robot == 1:\n        raise KeyboardInterrupt('no')\n",
+    )
+    sub = write_submission(tmp_path / "sub", policy=policy)
+    out = tmp_path / "out"
+    args = ["run", str(sub), "--out", str(out), *THREE, "--workers", "1"]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 1, result.output
+    lines, _ = read_episodes(out)
+    reason = f"policy factory raised KeyboardInterrupt('no') {OWN_INTERRUPT}"
+    assert [line.error for line in lines] == [reason] * 3
+
+
+CTRL_C = {
+    "during act()": "import signal\nsignal.raise_signal(signal.SIGINT)",
+    "swallowed by the policy": (
+        "import signal\n"
+        "try:\n"
+        "    signal.raise_signal(signal.SIGINT)\n"
+        "except KeyboardInterrupt:\n"
+        "    pass"
+    ),
+    "turned into another error": (
+        "import signal\n"
+        "try:\n"
+        "    signal.raise_signal(signal.SIGINT)\n"
+        "except KeyboardInterrupt:\n"
+        "    raise ValueError('not me')"
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(CTRL_C))
+def test_a_real_ctrl_c_while_a_policy_runs_still_interrupts_the_run(
+    tmp_path: Path, ctrl_c_interrupts: None, case: str
+) -> None:
+    """A SIGINT (what a user's Ctrl-C sends) during the second episode ends the run as before:
+    exit 130, the first episode recorded, nothing recorded as a policy's fault."""
+    policy = misbehaving_policy(CTRL_C[case], corners=("top-right",))
+    sub = write_submission(tmp_path / "sub", policy=policy)
+    out = tmp_path / "out"
+    args = ["run", str(sub), "--out", str(out), *THREE, "--workers", "1"]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 130, result.output
+    assert "interrupted: 1 of 3 episodes are recorded" in " ".join(result.output.split())
+    lines, _ = read_episodes(out)
+    assert [(line.start, line.error) for line in lines] == [("top-left", None)]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # given back
+
+
+def test_a_keyboard_interrupt_at_import_is_a_submission_error(
+    tmp_path: Path, ctrl_c_interrupts: None
+) -> None:
+    sub = write_submission(tmp_path / "sub", policy="raise KeyboardInterrupt('at import')\n")
+    args = ["run", str(sub), "--out", str(tmp_path / "out"), *THREE, "--workers", "1"]
+    result = CliRunner().invoke(app, args, env={"COLUMNS": "300"})
+    assert result.exit_code == 2, result.output
+    assert "importing it raised KeyboardInterrupt('at import')" in result.output
+    assert "interrupted" not in result.output

@@ -22,7 +22,13 @@ ROOT = Path(__file__).resolve().parents[1]
 # it itself (typer 0.29 builds a command's parameters, and words their errors, with it).
 HEAVY = ("numba", "numpy", "torch", "matplotlib", "pandas", "PIL", "jinja2", "pettingzoo")
 # The only modules of the package outside the command line that start-up may load.
-LIGHT = {"benchmark", "benchmark.api", "benchmark.api.protocol", "benchmark.numerics"}
+LIGHT = {
+    "benchmark",
+    "benchmark.api",
+    "benchmark.api.protocol",
+    "benchmark.api.text",
+    "benchmark.numerics",
+}
 """Modules that import only the standard library (``numerics``: a few environment variables)."""
 
 

@@ -3,8 +3,9 @@
 ``protocol`` (the rules and conditions), ``policy`` (``RobotContext``, ``Observation``,
 ``Action``, the ``Policy`` a submission's factory returns), ``planning`` (frontiers, path
 distances, information gain on a robot's own map), ``geometry`` (the protocol's lines of sight and
-sensor offsets), ``search`` (the compiled searches under ``planning``) and ``sectors`` (DME-DRL's
-eight direction sectors and the nearest frontier in each). Nothing here touches a
+sensor offsets), ``search`` (the compiled searches under ``planning``), ``sectors`` (DME-DRL's
+eight direction sectors and the nearest frontier in each) and ``text`` (``printable``: a text's
+control characters escaped, for error messages and terminals). Nothing here touches a
 world or its ground truth, and this package imports nothing else of ``benchmark``: the simulator
 and all tooling are built on top of it. The common names are re-exported here, so
 ``from benchmark.api import Action, Observation, nearest_frontier`` works.

@@ -16,6 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from benchmark.api.protocol import MOVES
+from benchmark.api.text import printable
 
 __all__ = [
     "Action",
@@ -108,20 +109,25 @@ PolicyFactory = Callable[[RobotContext], Policy]
 
 
 class PolicyError(RuntimeError):
-    """A policy broke the interface: raised, returned a bad action, or sent a bad message."""
+    """A policy broke the interface: raised, returned a bad action, or sent a bad message.
+
+    The reason is kept :func:`~benchmark.api.text.printable` on one line, so a record never
+    holds a policy's terminal escapes."""
 
     def __init__(self, robot: int, step: int, reason: str) -> None:
+        reason = printable(reason)
         super().__init__(f"robot {robot} at step {step}: {reason}")
         self.robot, self.step, self.reason = robot, step, reason
 
 
 def describe(value: object, limit: int = 2000) -> str:
     """``repr`` of what a policy handed over, for an error message: never raises (a hostile
-    object may raise from its own ``__repr__``) and never runs long."""
+    object may raise from its own ``__repr__``), never runs long, and is
+    :func:`~benchmark.api.text.printable` (a ``__repr__`` may return terminal escapes)."""
     try:
-        text = repr(value)
+        text = printable(repr(value))
     except BaseException:  # whatever its repr raises, the message must still be built
-        return f"<{type(value).__name__} whose repr raised>"
+        return f"<{printable(type(value).__name__)} whose repr raised>"
     return text if len(text) <= limit else f"{text[: limit - 3]}..."
 
 
@@ -135,7 +141,7 @@ def encode_message(message: Any, limit: int, robot: int, step: int) -> str | Non
         raise PolicyError(robot, step, "message is nested too deeply to encode") from None
     except Exception as exc:  # anything a hostile __str__, key or default may raise
         try:
-            detail = str(exc)
+            detail = printable(str(exc))
         except BaseException:
             detail = describe(exc)
         raise PolicyError(robot, step, f"message is not JSON-serialisable: {detail}") from None

@@ -8,15 +8,18 @@ from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from benchmark.cli.console import SafeConsole
 
 if TYPE_CHECKING:
     from benchmark.dataset import Dataset
 
-out = Console(highlight=False, soft_wrap=True)
-err = Console(stderr=True, highlight=False, soft_wrap=True)
+# Markup on, so every text from a dataset or a file is passed through ``escape``; control
+# characters are escaped by the consoles themselves (benchmark.cli.console.SafeConsole).
+out = SafeConsole(highlight=False, soft_wrap=True)
+err = SafeConsole(stderr=True, highlight=False, soft_wrap=True)
 
 NameArg = Annotated[str, typer.Argument(help="Dataset id (e.g. usar-v1) or dataset folder.")]
 

@@ -82,7 +82,7 @@ def with_settings(config: TrainingConfig, settings: list[str]) -> TrainingConfig
             )
         try:
             values[field] = tomllib.loads(f"value = {raw.strip()}")["value"]
-        except tomllib.TOMLDecodeError:
+        except (tomllib.TOMLDecodeError, RecursionError):
             raise TrainingConfigError(
                 f"--set {setting!r}: {raw.strip()!r} is not a TOML value (quote a string)"
             ) from None

@@ -27,7 +27,8 @@ from pydantic import (
     model_validator,
 )
 
-from benchmark.api.policy import PolicyFactory
+from benchmark.api.policy import PolicyFactory, describe
+from benchmark.sim.watchdog import InterruptWatch
 from benchmark.validation import read_toml_model
 
 MANIFEST_NAME = "submission.toml"
@@ -305,10 +306,15 @@ def load_factory(folder: Path, entry_point: str) -> PolicyFactory:
         pkg = types.ModuleType(package)
         pkg.__path__ = [str(folder.resolve())]
         sys.modules[package] = pkg
-    try:
-        module = importlib.import_module(f"{package}.{module_name}")
-    except Exception as exc:
-        raise SubmissionError(f"{where}: importing it raised {exc!r}") from exc
+    with InterruptWatch() as interrupts:
+        try:
+            module = importlib.import_module(f"{package}.{module_name}")
+        except KeyboardInterrupt as exc:
+            if interrupts.real:  # a Ctrl-C while it imported
+                raise
+            raise SubmissionError(f"{where}: importing it raised {describe(exc)}") from exc
+        except Exception as exc:
+            raise SubmissionError(f"{where}: importing it raised {describe(exc)}") from exc
     factory = getattr(module, attr, None)
     if not callable(factory):
         raise SubmissionError(f"{where}: {module_name} has no callable {attr!r}")

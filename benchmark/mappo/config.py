@@ -69,7 +69,7 @@ def read_algorithm(folder: Path) -> str | None:
     path = folder / CONFIG_NAME
     try:
         value = tomllib.loads(path.read_text(encoding="utf-8")).get("algorithm")
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
         return None
     return value if isinstance(value, str) else None
 

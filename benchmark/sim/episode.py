@@ -24,7 +24,7 @@ from benchmark.api.protocol import Condition, Rules
 from benchmark.sim.extras import EpisodeExtras
 from benchmark.sim.schedule import FailureSchedule, make_schedule
 from benchmark.sim.trajectory import Trajectory
-from benchmark.sim.watchdog import DecisionTimeout, DecisionTimer
+from benchmark.sim.watchdog import DecisionTimeout, DecisionTimer, InterruptWatch
 from benchmark.sim.world import World
 
 
@@ -155,8 +155,17 @@ class InProcessTeam:
         return answer
 
 
-def play(world: World, team: Team) -> str | None:
-    """Play ``world`` to its end; returns why a policy broke the interface, or None."""
+OWN_INTERRUPT = "of its own (no Ctrl-C was pressed)"
+"""Said of a ``KeyboardInterrupt`` a policy raised without a user's Ctrl-C."""
+
+
+def play(world: World, team: Team, interrupts: InterruptWatch | None = None) -> str | None:
+    """Play ``world`` to its end; returns why a policy broke the interface, or None.
+
+    With ``interrupts`` (entered by the caller), a ``KeyboardInterrupt`` that a policy raised
+    itself fails the episode like any other exception, while a user's Ctrl-C still propagates,
+    even one the policy caught; without it every ``KeyboardInterrupt`` propagates.
+    """
     shape = world.shape
     limit = world.rules.message_bytes
     robots = range(world.rules.n_robots)
@@ -172,15 +181,27 @@ def play(world: World, team: Team) -> str | None:
                     raise
                 except DecisionTimeout as exc:
                     raise PolicyError(robot, step, str(exc)) from exc
+                except KeyboardInterrupt as exc:
+                    if interrupts is None or interrupts.real:
+                        raise
+                    reason = f"act() raised {describe(exc)} {OWN_INTERRUPT}"
+                    raise PolicyError(robot, step, reason) from exc
                 except (Exception, SystemExit) as exc:  # a policy's exit ends its episode only
                     raise PolicyError(robot, step, f"act() raised {describe(exc)}") from exc
                 action = check_action(raw, shape, robot, step)
                 actions.append(action)
                 messages.append(encode_message(action.message, limit, robot, step))
         except PolicyError as exc:
+            _unless_interrupted(interrupts)  # a Ctrl-C the policy turned into another error
             return str(exc)
+        _unless_interrupted(interrupts)  # a Ctrl-C the policy swallowed
         world.play(actions, messages)
     return None
+
+
+def _unless_interrupted(interrupts: InterruptWatch | None) -> None:
+    if interrupts is not None and interrupts.real:
+        raise KeyboardInterrupt
 
 
 def run_episode(
@@ -193,11 +214,21 @@ def run_episode(
 
     ``record_maps`` also returns the robots' final maps, the team's known area per step and the
     :class:`~benchmark.sim.extras.EpisodeExtras` (goals, messages, each robot's map per step);
-    ``timer`` (entered by the caller) bounds every decision.
+    ``timer`` (entered by the caller) bounds every decision. A ``KeyboardInterrupt`` that the
+    factory or a policy raises itself fails the episode; a user's Ctrl-C (SIGINT) propagates.
     """
     world = make_world(spec, record_maps)
-    try:
-        team = InProcessTeam(factory, spec, timer)
-    except (Exception, SystemExit) as exc:
-        return finish(world, f"policy factory raised {describe(exc)}", record_maps)
-    return finish(world, play(world, team), record_maps)
+    with InterruptWatch() as interrupts:
+        try:
+            team = InProcessTeam(factory, spec, timer)
+        except KeyboardInterrupt as exc:
+            if interrupts.real:
+                raise
+            return finish(world, f"policy factory raised {describe(exc)} {OWN_INTERRUPT}",
+                          record_maps)  # fmt: skip
+        except (Exception, SystemExit) as exc:
+            _unless_interrupted(interrupts)
+            return finish(world, f"policy factory raised {describe(exc)}", record_maps)
+        _unless_interrupted(interrupts)
+        error = play(world, team, interrupts)
+    return finish(world, error, record_maps)

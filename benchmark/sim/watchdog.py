@@ -1,10 +1,15 @@
-"""A per-decision time limit for policies that run in this process.
+"""Guards for policies that run in this process: a per-decision time limit, and telling a
+user's Ctrl-C from a ``KeyboardInterrupt`` a policy raised.
 
-A daemon thread watches a deadline that the episode loop sets before each ``act()`` call; when a
-call runs past it, the thread signals the main thread, whose handler raises
+:class:`DecisionTimer`: a daemon thread watches a deadline that the episode loop sets before each
+``act()`` call; when a call runs past it, the thread signals the main thread, whose handler raises
 :class:`DecisionTimeout` inside the policy. Arming costs one clock read per decision, so the fast
 path stays fast. Python code is interrupted between bytecodes; a policy stuck inside one long C
 call is not, which is why untrusted code runs under :mod:`benchmark.harness.isolation` instead.
+
+:class:`InterruptWatch`: while entered, the SIGINT handler notes a real interrupt before raising
+``KeyboardInterrupt`` as before, so a ``KeyboardInterrupt`` without that note came from code (a
+policy's ``raise``), which fails its episode only, while a Ctrl-C still stops the run.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ from __future__ import annotations
 import signal
 import threading
 import time
+from collections.abc import Callable
 from types import FrameType
 
 _SIGNAL = signal.SIGUSR1
@@ -74,3 +80,42 @@ class DecisionTimer:
         if self.deadline and time.monotonic() > self.deadline:
             self.deadline = 0.0
             raise DecisionTimeout(f"no answer within {self.limit:g} s (stopped)")
+
+
+class InterruptWatch:
+    """Use as a context manager around an episode: :attr:`real` tells a user's Ctrl-C from a
+    ``KeyboardInterrupt`` that a policy raised itself.
+
+    In the main thread, SIGINT's handler is wrapped: a real SIGINT sets :attr:`real` as the
+    handler it wraps raises (Python's default raises ``KeyboardInterrupt``), so the note is there
+    before the exception reaches anyone. Where SIGINT is ignored (forked workers: their parent
+    decides how a Ctrl-C ends) or kills the process, and in any other thread, no signal raises
+    ``KeyboardInterrupt``, so every one seen there is code's. Entering and leaving costs two
+    ``signal.signal`` calls, once per episode.
+    """
+
+    def __init__(self) -> None:
+        self.real = False
+        """A user's interrupt (SIGINT) arrived, and raised, while the watch was entered."""
+        self._previous: Callable[[int, FrameType | None], object] | None = None
+
+    def __enter__(self) -> InterruptWatch:
+        self.real = False
+        if threading.current_thread() is threading.main_thread():
+            previous = signal.getsignal(signal.SIGINT)
+            if callable(previous):
+                self._previous = previous
+                signal.signal(signal.SIGINT, self._note)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
+
+    def _note(self, signum: int, frame: FrameType | None) -> None:
+        try:
+            (self._previous or signal.default_int_handler)(signum, frame)
+        except BaseException:
+            self.real = True
+            raise
