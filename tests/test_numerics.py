@@ -97,7 +97,7 @@ def test_the_sandbox_gets_the_pinned_path(
         clean_environment.setenv(name, value)
     if shutil.which("bwrap") is None:
         pytest.skip("bubblewrap is not installed")
-    command = bwrap_command(tmp_path, [], tmp_path, Limits(), ["python"])
+    command = bwrap_command(tmp_path, tmp_path, Limits(), ["python"])
     cleared = command.index("--clearenv")
     for name, value in pinned_for("GenuineIntel").items():
         at = [i for i in range(len(command) - 2) if command[i : i + 3] == ["--setenv", name, value]]
