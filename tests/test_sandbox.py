@@ -205,8 +205,9 @@ def test_a_fork_bomb_is_stopped(tmp_path: Path) -> None:
         """,
     )
     with IsolatedRunner(folder, ENTRY, decision_timeout=20) as runner:
+        # RLIMIT_NPROC refuses the forks (act() raises), or the host's count stops the episode
         error = runner.run(small_spec(t_max=4)).error
-        assert error is not None and "processes" in error
+        assert error is not None and ("processes" in error or "BlockingIOError" in error)
         assert runner.run(small_spec(t_max=2)).error is not None  # still bombing, still stopped
 
 

@@ -167,9 +167,9 @@ def _int_is(arg: int, value: int) -> _ArgCmp:
 class Guard:
     """A second filter, which an episode's process loads (on top of the sandbox's) before any
     submission code runs: it may not signal the policy host ``host`` (its pid), its process
-    group or every process at once (``kill(-1)``), open or signal through a pidfd, or make the
-    kernel signal for it (``F_SETOWN`` and its ioctls). So nothing in an episode can stop, kill
-    or pause the process that ends the episode."""
+    group, bubblewrap's init or every process at once (``kill(-1)``), open or signal through
+    a pidfd, or make the kernel signal for it (``F_SETOWN`` and its ioctls). So nothing in an
+    episode can stop, kill or pause the process that ends the episode."""
 
     def __init__(self, host: int) -> None:
         self._lib = _libseccomp()
@@ -177,7 +177,7 @@ class Guard:
         if not self._ctx:
             raise SeccompUnavailable("libseccomp could not start a filter (seccomp_init failed)")
         lib, ctx, eperm = self._lib, self._ctx, _errno_action(errno.EPERM)
-        for target in (host, -host, -1):
+        for target in (host, -host, -1, 1):  # 1: bubblewrap's init, whose death ends the sandbox
             _add(lib, ctx, eperm, "kill", _int_is(0, target))
         for call in ("tkill", "tgkill", "rt_sigqueueinfo", "rt_tgsigqueueinfo"):
             _add(lib, ctx, eperm, call, _int_is(0, host))
