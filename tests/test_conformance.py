@@ -1,5 +1,10 @@
 """The public conformance check: every bundled baseline passes, and each way a submission can be
-wrong fails the item it should, with a message that says where."""
+wrong fails the item it should, with a message that says where.
+
+Items 1 and 2 execute nothing. The tests of items 3 to 6 that are not marked slow run the check
+``trusted`` (the code unsandboxed in a child process; the isolated run in the sandbox), the slow
+ones in the default, sandboxed mode; ``tests/test_check_sandboxed.py`` shows what each mode lets
+a hostile submission do."""
 
 from __future__ import annotations
 
@@ -121,7 +126,7 @@ def test_unknown_manifest_field_is_named(tmp_path: Path) -> None:
 def test_missing_entry_point_file_is_named(tmp_path: Path) -> None:
     manifest = MANIFEST_TEXT.replace("policy:make_policy", "agent:make_policy")
     folder = write_submission(tmp_path, manifest=manifest)
-    report = check_submission(folder)
+    report = check_submission(folder, trusted=True)
     detail = failed_item(report, ENTRY_POINT)
     assert "field 'entry_point'" in detail and "no file agent.py" in detail
     assert [item.name for item in report.items] == [MANIFEST, FILES, ENTRY_POINT]
@@ -129,13 +134,13 @@ def test_missing_entry_point_file_is_named(tmp_path: Path) -> None:
 
 def test_import_error_in_the_module_is_reported(tmp_path: Path) -> None:
     folder = write_submission(tmp_path, "import not_a_module_anyone_has\n" + STAY)
-    detail = failed_item(check_submission(folder), ENTRY_POINT)
+    detail = failed_item(check_submission(folder, trusted=True), ENTRY_POINT)
     assert "importing it raised" in detail and "not_a_module_anyone_has" in detail
 
 
 def test_factory_that_is_not_callable_is_reported(tmp_path: Path) -> None:
     folder = write_submission(tmp_path, "make_policy = 3\n")
-    detail = failed_item(check_submission(folder), ENTRY_POINT)
+    detail = failed_item(check_submission(folder, trusted=True), ENTRY_POINT)
     assert "no callable 'make_policy'" in detail
 
 
@@ -174,7 +179,7 @@ def test_policy_that_raises_mid_episode_names_robot_and_step(tmp_path: Path) -> 
         "            raise ValueError('lost my map')\n"
         "        return Action.stay()",
     )
-    report = check_submission(write_submission(tmp_path, policy))
+    report = check_submission(write_submission(tmp_path, policy), trusted=True)
     detail = failed_item(report, EPISODE)
     assert "robot 1 at step 5: act() raised ValueError('lost my map')" in detail
     assert "test/000/" in detail  # the episode it happened in
@@ -191,7 +196,8 @@ def test_policy_that_returns_an_invalid_action_names_robot_and_step(tmp_path: Pa
         "        return Action.stay()",
         "        return Action(move=12) if (self.robot, obs.step) == (2, 3) else Action.stay()",
     )
-    detail = failed_item(check_submission(write_submission(tmp_path, policy)), EPISODE)
+    report = check_submission(write_submission(tmp_path, policy), trusted=True)
+    detail = failed_item(report, EPISODE)
     assert "robot 2 at step 3: move 12 is not in 0..8" in detail
 
 
@@ -205,7 +211,7 @@ def test_policy_that_hangs_is_stopped_and_named(tmp_path: Path) -> None:
     )
     report = check_submission(write_submission(tmp_path, policy), decision_timeout=0.3)
     detail = failed_item(report, EPISODE)
-    assert "robot 0 at step 2: no answer within 0.3 s" in detail
+    assert "robot 0 at step 2: no answer" in detail  # the isolated runner's words on the limit
 
 
 NONDETERMINISTIC = """\
@@ -269,8 +275,12 @@ def make_policy(ctx):
 """
 
 
-def test_policy_sharing_module_state_between_robots_fails_isolation(tmp_path: Path) -> None:
-    report = check_submission(write_submission(tmp_path, SHARED_STATE))
+@pytest.mark.parametrize("trusted", [True, pytest.param(False, marks=pytest.mark.slow)])
+def test_policy_sharing_module_state_between_robots_fails_isolation(
+    tmp_path: Path, trusted: bool
+) -> None:
+    # Sandboxed, the team in one process plays in a sandbox of its own.
+    report = check_submission(write_submission(tmp_path, SHARED_STATE), trusted=trusted)
     detail = failed_item(report, ISOLATION)
     assert "in-process and isolated runs gave trajectories" in detail
     assert "first difference: robot 1 at step 1" in detail
@@ -284,10 +294,10 @@ def test_the_check_does_not_depend_on_the_working_directory(
 ) -> None:
     write_submission(tmp_path)
     monkeypatch.chdir(tmp_path)
-    assert check_submission(Path("probe")).ok
+    assert check_submission(Path("probe"), trusted=True).ok
 
 
-# ------------------------------------------------------------------------------ untrusted mode
+# ------------------------------------------------------------------------------ where the code runs
 
 LEAVES_A_MARK = (
     """\
@@ -300,19 +310,28 @@ builtins._mre_probe_ran_here = True  # visible to any code of the process that i
 
 
 @pytest.mark.slow
-def test_untrusted_mode_runs_no_submission_code_in_this_process(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    "mode", [{}, {"untrusted": True}, {"trusted": True}], ids=["sandboxed", "untrusted", "trusted"]
+)
+def test_no_mode_runs_submission_code_in_this_process(tmp_path: Path, mode: dict) -> None:
     import builtins
 
     folder = write_submission(tmp_path, LEAVES_A_MARK)
-    report = check_submission(folder, untrusted=True)
-    assert report.ok, report.failures
-    assert [item.name for item in report.items] == list(ITEMS)
-    assert not hasattr(builtins, "_mre_probe_ran_here")
-    try:  # the mark is seen where the code does run: mre-bench check imports it here
-        assert check_submission(folder).ok
-        assert hasattr(builtins, "_mre_probe_ran_here")
+    try:
+        report = check_submission(folder, **mode)
+        assert report.ok, report.failures
+        assert [item.name for item in report.items] == list(ITEMS)
+        assert not hasattr(builtins, "_mre_probe_ran_here")  # trusted: it ran in a child process
     finally:
         vars(builtins).pop("_mre_probe_ran_here", None)
+
+
+def test_trusted_and_untrusted_exclude_each_other(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="exclude each other"):
+        check_submission(write_submission(tmp_path), trusted=True, untrusted=True)
+
+
+# ------------------------------------------------------------------------------ untrusted mode
 
 
 @pytest.mark.slow

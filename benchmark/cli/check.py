@@ -1,5 +1,9 @@
 """``mre-bench check PATH``: the conformance check, as the pull-request workflow runs it.
 
+Every item that runs the submission's code runs it in the sandbox, so checking a stranger's
+folder before reviewing it is safe; ``--trusted`` runs it unsandboxed, for one's own code only
+(see :mod:`benchmark.harness.conformance`).
+
 Registered in :mod:`benchmark.cli.app` as ``app.command(name="check")(check_command)``.
 """
 
@@ -27,9 +31,18 @@ def check_command(
             "dataset of a per-track trained_on table that lacks it)."
         ),
     ] = None,
+    trusted: Annotated[
+        bool,
+        typer.Option(
+            "--trusted",
+            help="Run the code unsandboxed, in a child process whose leftovers are killed: for "
+            "your own code only, e.g. where no sandbox can be built. Default: sandboxed.",
+        ),
+    ] = False,
 ) -> None:
     """Check a submission before opening a pull request: manifest, files, entry point, a short
-    episode, the same episode isolated, and determinism."""
+    episode, the same episode isolated, and determinism. The submission's code runs only in the
+    sandbox, unless --trusted."""
     from benchmark.dataset import DatasetError
     from benchmark.harness.conformance import check_submission
     from benchmark.harness.sandbox import SandboxUnavailable
@@ -38,9 +51,18 @@ def check_command(
         err.print(styled("bold red", "error:", f" {path}: not a folder"), highlight=False)
         raise typer.Exit(2)
     try:
-        report = check_submission(path, dataset)
-    except (DatasetError, SandboxUnavailable) as exc:
+        report = check_submission(path, dataset, trusted=trusted)
+    except DatasetError as exc:
         err.print(styled("bold red", "error:", f" {exc}"), highlight=False)
+        raise typer.Exit(2) from None
+    except SandboxUnavailable as exc:
+        hint = (
+            ". The check never runs a submission unsandboxed by itself: for your own code "
+            f"only, `mre-bench check --trusted {path}` runs it in a child process of yours"
+        )
+        if trusted:
+            hint = ""  # the isolated run's sandbox, where the probe said one could be built
+        err.print(styled("bold red", "error:", f" {exc}{hint}"), highlight=False)
         raise typer.Exit(2) from None
     stdout.print(report_table(report))
     if report.ok:
@@ -58,7 +80,8 @@ def report_table(report: CheckReport) -> Table:
     """One row per item, ✓ or ✗ and its detail; items the check never reached are marked."""
     from benchmark.harness.conformance import ITEMS
 
-    table = Table(title=f"mre-bench check {report.folder}")
+    mode = " --trusted (unsandboxed)" if report.trusted else ""
+    table = Table(title=f"mre-bench check{mode} {report.folder}")
     table.add_column("", width=1)
     table.add_column("check", no_wrap=True)
     table.add_column("detail", overflow="fold")
