@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -123,6 +123,25 @@ def _round(path: Path, track: str, round_id: str | None) -> HeldoutRound:
     return known.current(track, path) if round_id is None else known.find(round_id, path)
 
 
+def _report(outcome: Any, folder: Path) -> None:
+    """One line for a method's held-out run: its record, or what went wrong and what is kept."""
+    from benchmark.harness.records import PROVENANCE_FILE
+
+    if outcome.ok:
+        assert outcome.summary is not None
+        stdout.print(f"{outcome.name}: {outcome.summary.total} episodes, "
+                     f"{outcome.summary.failed} failed, record {outcome.summary.out} "
+                     f"({outcome.elapsed_s:.0f} s)", highlight=False)  # fmt: skip
+        return
+    kept = (
+        f"its partial record is kept in {outcome.record} (a rerun resumes it)"
+        if outcome.record is not None and (outcome.record / PROVENANCE_FILE).exists()
+        else "nothing recorded"
+    )
+    err.print(styled("bold red", "failed:", f" {outcome.name} ({folder}): {outcome.failure};"
+                     f" {kept}"), highlight=False)  # fmt: skip
+
+
 @app.command()
 def run(
     submissions: Annotated[
@@ -157,7 +176,7 @@ def run(
         run_bounded,
         use_dataset_root,
     )
-    from benchmark.harness.records import PROVENANCE_FILE, RecordError
+    from benchmark.harness.records import RecordError
 
     use_dataset_root(datasets)
     try:
@@ -179,19 +198,7 @@ def run(
                       highlight=False)  # fmt: skip
             raise typer.Exit(130) from None
         outcomes.append(outcome)
-        if outcome.ok:
-            assert outcome.summary is not None
-            stdout.print(f"{outcome.name}: {outcome.summary.total} episodes, "
-                         f"{outcome.summary.failed} failed, record {outcome.summary.out} "
-                         f"({outcome.elapsed_s:.0f} s)", highlight=False)  # fmt: skip
-            continue
-        kept = (
-            f"its partial record is kept in {outcome.record} (a rerun resumes it)"
-            if outcome.record is not None and (outcome.record / PROVENANCE_FILE).exists()
-            else "nothing recorded"
-        )
-        err.print(styled("bold red", "failed:", f" {outcome.name} ({folder}): {outcome.failure};"
-                         f" {kept}"), highlight=False)  # fmt: skip
+        _report(outcome, folder)
     failed = [o for o in outcomes if not o.ok]
     if failed:
         which = ", ".join(f"{o.name} ({o.cause})" for o in failed)

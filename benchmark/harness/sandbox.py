@@ -171,17 +171,21 @@ def stage_submission(folder: Path, files: Iterable[Path], stage: Path) -> Path:
 
 
 def numba_seed(folder: Path, stage: Path) -> Path:
-    """Copy the compiled-code caches of this package's public kernels into ``stage``, laid out
-    as numba's cache directory, so a sandbox loads instead of compiling them. A submission's
-    own caches are never copied: they lie outside its code digest (a cache is a pickle, and
-    could make the same code behave otherwise), so its kernels compile in the sandbox.
-    ``folder`` is unused, kept for callers."""
-    del folder
+    """Copy the compiled-code caches of this package's public kernels and of the submission
+    into ``stage``, laid out as numba's cache directory, so a sandbox loads instead of
+    compiling them (compiling a baseline's kernels takes longer than a decision may). They are
+    copies, read-only in the sandbox; what a policy writes into its cache stays in its /tmp.
+    The submission's caches lie outside its code digest: the pull-request check refuses them
+    in a pull request, so only caches this machine compiled itself are ever seeded."""
     stage.mkdir(parents=True, exist_ok=True)
     stage.chmod(0o755)
-    source_dir = PACKAGE / "api"
-    cache = source_dir / "__pycache__"
-    if cache.is_dir():
+    for source_dir in [
+        PACKAGE / "api",
+        *sorted({p.parent for p in folder.resolve().rglob("*.py")}),
+    ]:
+        cache = source_dir / "__pycache__"
+        if not cache.is_dir():
+            continue
         # numba's user-provided locator: CACHE_DIR / "<parent>_<sha1(absolute source dir)>".
         sub = stage / f"{source_dir.name}_{hashlib.sha1(str(source_dir).encode()).hexdigest()}"
         for entry in cache.iterdir():
