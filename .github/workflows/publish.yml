@@ -94,11 +94,15 @@ jobs:
           done
 
       - name: Run every method on the held-out maps (contributed ones sandboxed)
+        # Every track runs even if a method of one failed (heldout run goes on past it too and
+        # exits 1 at the end); the step fails after all of them.
         run: |
+          status=0
           for track in $TRACKS; do
             mre-bench heldout run --track "$track" --datasets "$HELDOUT" \
-              --records "$HELDOUT_RECORDS" --workers "$(nproc)"
+              --records "$HELDOUT_RECORDS" --workers "$(nproc)" || status=1
           done
+          exit "$status"
 
       - name: Score the held-out records
         run: |
