@@ -169,6 +169,7 @@ def run(
 ) -> None:
     """Run every method over a held-out round's full test protocol, each within a wall-clock
     budget; a method that fails is reported and the others still run (exit 1 if any failed)."""
+    # Why this is long: typer's options are the signature; the body is a short loop.
     from benchmark.dataset import DatasetError, load_dataset
     from benchmark.harness.heldout_run import (
         default_budget,
