@@ -158,9 +158,10 @@ def test_without_a_sandbox_the_default_refuses_and_names_trusted(
         sandbox.sandbox_problem.cache_clear()
     assert problem is not None
     assert result.exit_code == 2, result.output
-    said = " ".join(result.output.split())
-    assert " ".join(problem.split()) in said  # the sandbox's own word on what is missing
-    assert f"mre-bench check --trusted {folder}" in said and "your own code only" in said
+    said = "".join(result.output.split())  # a long path wraps anywhere, mid-word too
+    assert "".join(problem.split()) in said  # the sandbox's own word on what is missing
+    assert "".join(f"mre-bench check --trusted {folder}".split()) in said
+    assert "yourowncodeonly" in said
     assert list(outside.iterdir()) == []  # refused before any of its code ran
 
 

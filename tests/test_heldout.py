@@ -180,8 +180,8 @@ def test_a_seed_already_used_by_a_round_is_refused(env: pytest.MonkeyPatch, tmp_
     # the file holds no seed: the seed rebuilds round 1's listed manifest.
     again = invoke("start", "--track", TINY_SPEC.id, "--rounds", rounds)
     assert again.exit_code == 2, again.output
-    line = " ".join(again.output.split())
-    assert f"{rounds}: round 'tiny-v1-heldout-v2': this seed is already round " in line
+    line = _flat(again.output)  # a long path wraps anywhere, mid-word too
+    assert _flat(f"{rounds}: round 'tiny-v1-heldout-v2': this seed is already round ") in line
     assert "'tiny-v1-heldout-v1''s" in line and SEED not in again.output
     assert rounds.read_text() == before
     env.setenv(SEED_ENV, SEED2)
@@ -191,8 +191,13 @@ def test_a_seed_already_used_by_a_round_is_refused(env: pytest.MonkeyPatch, tmp_
                   "--rounds", rounds).exit_code == 0  # fmt: skip
     env.setenv(SEED_ENV, SEED)
     revealed = invoke("start", "--track", TINY_SPEC.id, "--rounds", rounds)
-    assert revealed.exit_code == 2 and "already round 'tiny-v1-heldout-v1''s" in revealed.output
+    assert revealed.exit_code == 2
+    assert _flat("already round 'tiny-v1-heldout-v1''s") in _flat(revealed.output)
     assert len(read_rounds(rounds).round) == 2
+
+
+def _flat(text: str) -> str:
+    return "".join(text.split())
 
 
 def test_a_round_listed_with_a_reused_seed_is_neither_built_nor_verified(
@@ -204,13 +209,14 @@ def test_a_round_listed_with_a_reused_seed_is_neither_built_nor_verified(
     write_rounds(HeldoutRounds(round=(_round(1, SEED), _round(2, SEED))), rounds)
     built = invoke("build", "--track", TINY_SPEC.id, "--out", tmp_path / "ho", "--rounds", rounds)
     assert built.exit_code == 2, built.output
-    assert "round 'tiny-v1-heldout-v2': this seed is already round 'tiny-v1-heldout-v1''s" in (
-        " ".join(built.output.split())
-    )
+    assert _flat(
+        "round 'tiny-v1-heldout-v2': this seed is already round 'tiny-v1-heldout-v1''s"
+    ) in (_flat(built.output))
     assert not (tmp_path / "ho" / "tiny-v1-heldout-v2").exists()
     write_rounds(HeldoutRounds(round=(_round(1, SEED, revealed=True), _round(2, SEED))), rounds)
     verified = invoke("verify", "--rounds", rounds)
-    assert verified.exit_code == 2 and "already round 'tiny-v1-heldout-v2''s" in verified.output
+    assert verified.exit_code == 2
+    assert _flat("already round 'tiny-v1-heldout-v2''s") in _flat(verified.output)
     # Distinct seeds pass both.
     write_rounds(HeldoutRounds(round=(_round(1, SEED2, revealed=True), _round(2, SEED))), rounds)
     assert invoke("verify", "--rounds", rounds).exit_code == 0
