@@ -35,6 +35,7 @@ from test_interface import small_spec
 
 from benchmark.harness import channel, sandbox
 from benchmark.harness.isolation import IsolatedRunner, PolicyStalled
+from benchmark.harness.sandbox_files import numba_seed
 from benchmark.harness.submission import load_factory
 from benchmark.sim.episode import run_episode
 
@@ -199,6 +200,37 @@ def test_a_fork_bomb_is_stopped(sandboxed: dict) -> None:
 def test_undigested_caches_are_out_of_reach(sandboxed: dict, tmp_path: Path) -> None:
     assert escaped(in_process(CASES["cache"], tmp_path))
     assert sandboxed["cache"] == [None]  # its folder in the sandbox holds digested files only
+    seed = numba_seed(tmp_path / "in_process", tmp_path / "seed")
+    assert not any(p.name == "planted.nbi" for p in seed.rglob("*"))
+
+
+KERNEL = """
+import numpy as np, numba
+@numba.njit(cache=True)
+def double(x):
+    return x * 2
+"""
+
+
+def test_a_submissions_own_kernels_compile_once_in_a_warm_up_episode(tmp_path: Path) -> None:
+    # Its caches are never seeded from its folder (outside the digest): the sandbox compiles
+    # them once, in an episode on a map of its own, and every episode after loads them.
+    case = Case(
+        """
+        if step == 1:
+            double(np.zeros(3))
+            if double.stats.cache_misses:
+                raise RuntimeError(f"robot {robot} compiled its kernel in the episode")
+        """,
+        setup=KERNEL,
+        episodes=2,
+    )
+    folder = write_case(tmp_path / "kernels", case)
+    with IsolatedRunner(folder, ENTRY, decision_timeout=20.0) as runner:
+        errors = [runner.run(small_spec(t_max=3)).error for _ in range(case.episodes)]
+        seeded = sorted(p.name for p in runner.seed.rglob("policy.double-*"))
+    assert errors == [None, None]
+    assert seeded and any(name.endswith(".nbi") for name in seeded)
 
 
 # ------------------------------------------------------------------ the smaller items, as root

@@ -26,13 +26,11 @@ from benchmark.api.policy import describe, printable
 from benchmark.harness.check_child_main import HEADER, Job, processes
 from benchmark.harness.isolation import SETUP_TIMEOUT_S
 from benchmark.harness.sandbox import (
-    PACKAGE,
     Limits,
     bwrap_command,
     closing_fds,
-    numba_seed,
-    stage_submission,
 )
+from benchmark.harness.sandbox_files import numba_seed, stage_submission
 from benchmark.harness.submission import digest_files
 from benchmark.sim.episode import EpisodeResult, EpisodeSpec
 from benchmark.sim.trajectory import Trajectory, TrajectoryFormatError
@@ -128,9 +126,7 @@ def _sandbox_command(folder: Path, stage: Path, command: list[str], fds: list[in
     stage.chmod(0o755)
     code = stage_submission(folder, digest_files(folder), stage / "code")
     seed = numba_seed(folder, stage / "numba")
-    argv = bwrap_command(code, seed, Limits(), command, folder=folder, fds=fds)
-    at = argv.index("--")
-    return [*argv[:at], "--ro-bind", str(PACKAGE), str(PACKAGE), *argv[at:]]
+    return bwrap_command(code, seed, Limits(), command, folder=folder, fds=fds, whole_package=True)
 
 
 def _feed(pipe: IO[bytes], data: bytes) -> None:

@@ -6,7 +6,8 @@ owns the episode: it gives each episode's process a socket of its own (the proce
 the sandbox's control socket), reads every answer within a deadline, a size cap and a nesting
 limit (:mod:`benchmark.harness.channel`), and when the episode is over tells the policy host to
 kill every process of the sandbox and empty its writable places; a host that does not confirm
-in :data:`END_TIMEOUT_S` has its whole sandbox killed, and the episode fails. The simulator's
+in time (:data:`~benchmark.harness.robot_sandbox.END_TIMEOUT_S`) has its whole sandbox killed,
+and the episode fails (:mod:`benchmark.harness.robot_sandbox` holds one robot's). The simulator's
 process reads answers as JSON text, never pickles, so a hostile policy cannot run code here.
 What a policy prints is kept per episode (capped) instead of reaching the terminal. Where no
 sandbox can be built, an :class:`IsolatedRunner` refuses to start; it never falls back to
@@ -18,9 +19,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
-import socket
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -31,15 +29,9 @@ import numpy as np
 from benchmark.api.policy import Action, Observation, PolicyError, RobotContext
 from benchmark.harness import channel
 from benchmark.harness.channel import ChannelError
-from benchmark.harness.policy_output import OutputCapture
-from benchmark.harness.sandbox import (
-    Limits,
-    bwrap_command,
-    closing_fds,
-    numba_seed,
-    require_sandbox,
-    stage_submission,
-)
+from benchmark.harness.robot_sandbox import END_TIMEOUT_S, RobotSandbox
+from benchmark.harness.sandbox import Limits, require_sandbox
+from benchmark.harness.sandbox_files import numba_seed, seed_caches, stage_submission
 from benchmark.harness.submission import digest_files
 from benchmark.sim.episode import (
     EpisodeResult,
@@ -49,12 +41,13 @@ from benchmark.sim.episode import (
     play,
     robot_contexts,
 )
+from benchmark.sim.maps import generate_cluttered
 
 SETUP_TIMEOUT_S = 120.0
 """Default bound on starting a sandbox and on building one robot's policy for an episode."""
 
-END_TIMEOUT_S = 10.0
-"""Bound on a policy host's cleaning up after an episode (milliseconds when nothing is amiss)."""
+WARM_UP_STEPS = 12
+"""Length of the warm-up episode in which a submission's own numba kernels compile."""
 
 STALLED_EPISODES = 2
 """Episodes in a row in which a robot's policy was not built in time before a run stops."""
@@ -93,143 +86,6 @@ def _obs_fields(obs: Observation) -> tuple:
         obs.exchanged_with,
         obs.goal_unreachable,
     )
-
-
-def _last_line(text: str) -> str:
-    lines = [line.strip() for line in text.splitlines() if line.strip()]
-    return lines[-1][:300] if lines else ""
-
-
-class _Sandbox:
-    """One robot's sandbox: its policy host, the control socket to it, what it prints, and the
-    socket of the episode being played, if any."""
-
-    def __init__(self, runner: IsolatedRunner, stage: Path) -> None:
-        ours, theirs = socket.socketpair()
-        fd = theirs.fileno()
-        host = [sys.executable, "-P", "-m", "benchmark.harness.policy_host", str(fd)]
-        host += [str(runner.folder), runner.entry_point, runner.host_limits]
-        fds: list[int] = []
-        with closing_fds(fds):
-            command = bwrap_command(
-                stage, runner.seed, runner.limits, host, folder=runner.folder, fds=fds
-            )
-            self.proc = subprocess.Popen(
-                command,
-                pass_fds=(fd, *fds),
-                stdin=subprocess.DEVNULL,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.STDOUT,
-                start_new_session=True,
-            )
-        theirs.close()
-        ours.setblocking(False)
-        self.control = ours
-        self.episode: socket.socket | None = None
-        assert self.proc.stdout is not None
-        self.output = OutputCapture(self.proc.stdout, runner.output_bytes)
-        self.ready_by = time.monotonic() + runner.setup_timeout
-        self.ready = False
-
-    def wait_ready(self, robot: int) -> None:
-        if self.ready:
-            return
-        try:
-            reply = channel.receive(self.control, self.ready_by)
-        except ChannelError as exc:
-            raise self._broken(robot, 0, exc, " starting the sandbox") from None
-        if reply.get("ready") is not True:
-            self.kill()
-            why = reply.get("error") or reply
-            raise PolicyError(robot, 0, f"policy sandbox failed to start: {why}")
-        self.ready = True
-
-    def _broken(self, robot: int, step: int, exc: ChannelError, doing: str) -> PolicyError:
-        """The error for an answer that did not come whole and in time; the sandbox is killed."""
-        late = exc.late
-        self.kill()
-        if late:
-            return PolicyError(robot, step, f"no answer in time{doing} (stopped)")
-        if exc.closed:
-            said = _last_line(self.output.take())
-            why = f"policy sandbox died{doing} (exit code {self.proc.poll()})"
-            return PolicyError(robot, step, f"{why}: {said}" if said else why)
-        return PolicyError(robot, step, f"policy sandbox sent {exc}{doing} (stopped)")
-
-    def begin(self, fields: dict[str, Any], timeout: float, robot: int) -> None:
-        """Start the robot's episode: a fresh socket for its process, then its policy built."""
-        ours, theirs = socket.socketpair()
-        try:
-            channel.send(self.control, ("new", fields), time.monotonic() + timeout)
-            socket.send_fds(self.control, [b"\0"], [theirs.fileno()])
-        except (ChannelError, OSError) as exc:
-            ours.close()
-            error = exc if isinstance(exc, ChannelError) else ChannelError(str(exc), closed=True)
-            raise self._broken(robot, 0, error, " building the policy") from None
-        finally:
-            theirs.close()
-        ours.setblocking(False)
-        self.episode = ours
-        self.ask_episode(None, timeout, robot, 0)
-
-    def ask_episode(self, request: tuple | None, timeout: float, robot: int, step: int) -> dict:
-        """Send ``request`` (None: just read) to the episode's process and read its answer."""
-        assert self.episode is not None
-        deadline = time.monotonic() + timeout
-        doing = "" if step or request is not None else " building the policy"
-        try:
-            if request is not None:
-                channel.send(self.episode, request, deadline)
-            reply = channel.receive(self.episode, deadline)
-        except ChannelError as exc:
-            if exc.closed and not exc.late:
-                raise PolicyError(robot, step, self._ended_why(doing)) from None
-            raise self._broken(robot, step, exc, doing) from None
-        if "error" in reply:
-            raise PolicyError(robot, step, str(reply["error"]))
-        return reply
-
-    def _ended_why(self, doing: str) -> str:
-        """Why the episode's process went away (it exited, or broke a limit): ends the episode
-        here to learn it from the host."""
-        ended = self.end()
-        if ended is None:
-            return f"policy process died{doing}; its sandbox did not clean up (stopped)"
-        code, reason = ended
-        return str(reason or f"policy process died{doing} (exit code {code})")
-
-    def end(self) -> tuple[Any, Any] | None:
-        """End the episode: its socket closed, every process of the sandbox killed and its
-        writable places emptied by the host. The host's (exit code, reason), or None if it did
-        not confirm in time, and then the whole sandbox is killed."""
-        if self.episode is None:
-            return (None, None)
-        self.episode.close()
-        self.episode = None
-        deadline = time.monotonic() + END_TIMEOUT_S
-        try:
-            channel.send(self.control, ("end",), deadline)
-            reply = channel.receive(self.control, deadline)
-        except ChannelError:
-            reply = {}
-        if reply.get("ended") is not True:
-            self.kill()
-            return None
-        return reply.get("exit_code"), reply.get("reason")
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def kill(self) -> None:
-        if self.episode is not None:
-            self.episode.close()
-            self.episode = None
-        if self.proc.poll() is None:
-            self.proc.kill()
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            self.proc.wait(5)
-        self.control.close()
-        self.output.close()
 
 
 class IsolatedRunner:
@@ -274,9 +130,15 @@ class IsolatedRunner:
             if p.suffix == ".py"
         )
         self.host_limits = json.dumps(fields)
-        self.sandboxes: list[_Sandbox] = []
+        self.sandboxes: list[RobotSandbox] = []
         self.outputs: dict[int, str] = {}
         self._stalled = 0
+        self._warm = any(
+            "numba" in (self.folder / p).read_text(errors="replace")
+            for p in self.files
+            if p.suffix == ".py"
+        )
+        """Whether the submission has numba kernels of its own, compiled by a warm-up episode."""
 
     def __enter__(self) -> IsolatedRunner:
         return self
@@ -311,13 +173,45 @@ class IsolatedRunner:
                 continue
             if i < len(self.sandboxes):
                 self.sandboxes[i].kill()
-            box = _Sandbox(self, self._copy(i))
+            box = RobotSandbox(self, self._copy(i))
             if i < len(self.sandboxes):
                 self.sandboxes[i] = box
             else:
                 self.sandboxes.append(box)
 
+    def warm_up(self, spec: EpisodeSpec) -> int:
+        """Play robot 0 of a short episode on a map drawn here (the same size, rules and starts
+        as ``spec``, never a dataset's), its teammates standing still, with the setup timeout
+        per decision, and seed every later episode with the numba caches it compiled: the
+        submission's kernels compile once, in the sandbox, not in every episode. The number of
+        caches added; what else the episode did is dropped."""
+        rng = np.random.default_rng(20261223)
+        grid, _, _ = generate_cluttered(rng, spec.grid.shape, (0.2, 0.25), spec.starts,
+                                        fill_enclaves=True)  # fmt: skip
+        seed = np.random.SeedSequence(20261223)
+        rules = dataclasses.replace(spec.rules, t_max=min(spec.rules.t_max, WARM_UP_STEPS))
+        synthetic = dataclasses.replace(
+            spec, grid=grid, rules=rules, schedule_seed=seed, sight=None, schedule_digest=None,
+            policy_seeds=tuple(seed.spawn(len(spec.starts))), label="warm-up",
+        )  # fmt: skip
+        self._ready(spec.rules.n_robots)
+        box = self.sandboxes[0]
+        caches: dict[str, bytes] = {}
+        with contextlib.suppress(PolicyError):
+            box.wait_ready(0)
+            ctx = robot_contexts(synthetic)[0]
+            fields = _context_fields(ctx, synthetic.policy_seeds[0], self.training_run)
+            box.begin(fields, self.setup_timeout, 0)
+            play(make_world(synthetic), _WarmUpTeam(box, self.setup_timeout))
+        if box.end(harvest=caches) is None:
+            return 0
+        box.output.take()  # what the warm-up printed is not an episode's
+        return seed_caches(self.seed, caches)
+
     def run(self, spec: EpisodeSpec, record_maps: bool = False) -> EpisodeResult:
+        if self._warm:
+            self._warm = False
+            self.warm_up(spec)
         world = make_world(spec, record_maps)
         error: str | None = None
         stalled = False
@@ -359,7 +253,24 @@ class _RemoteTeam:
         reply = self.runner.sandboxes[robot].ask_episode(
             ("obs", _obs_fields(obs)), self.runner.decision_timeout, robot, obs.step
         )
-        goal = reply.get("goal")
-        if goal is not None and reply.get("goal_tuple") is True and isinstance(goal, list):
-            goal = tuple(goal)  # a tuple the policy returned; anything else the simulator judges
-        return Action(move=reply.get("move", 0), goal=goal, message=reply.get("message"))
+        return _action(reply)
+
+
+def _action(reply: dict[str, Any]) -> Action:
+    """The action a sandbox answered, as the policy returned it: the simulator judges it."""
+    goal = reply.get("goal")
+    if goal is not None and reply.get("goal_tuple") is True and isinstance(goal, list):
+        goal = tuple(goal)  # a tuple the policy returned (JSON has none)
+    return Action(move=reply.get("move", 0), goal=goal, message=reply.get("message"))
+
+
+class _WarmUpTeam:
+    """Robot 0 in its sandbox, every other robot standing still."""
+
+    def __init__(self, box: RobotSandbox, timeout: float) -> None:
+        self.box, self.timeout = box, timeout
+
+    def act(self, robot: int, obs: Observation) -> object:
+        if robot != 0:
+            return Action.stay()
+        return _action(self.box.ask_episode(("obs", _obs_fields(obs)), self.timeout, 0, obs.step))

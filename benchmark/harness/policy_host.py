@@ -7,13 +7,15 @@ control socket, enters a session of its own, installs a filter that forbids sign
 process, and only then imports the submission, builds the robot's policy and answers
 observations over the episode's socket. Whatever the child does, when the runner says the
 episode is over this process kills every process of the sandbox but itself, empties ``/tmp``
-and ``/dev/shm`` (the only writable places) and only then confirms. This process is not
-dumpable, so a child can neither read nor write its memory. Answers go back as JSON text,
-never as pickles.
+and ``/dev/shm`` (the only writable places) and only then confirms; after the runner's warm-up
+episode it first hands back the numba caches that episode compiled, and nothing else. This
+process is not dumpable, so a child can neither read nor write its memory. Answers go back as
+JSON text, never as pickles.
 """
 
 from __future__ import annotations
 
+import base64
 import contextlib
 import ctypes
 import json
@@ -42,6 +44,9 @@ NUMBA_SEED = "/run/mre-numba"
 NUMBA_CACHE = "/tmp/numba-cache"
 WRITABLE = ("/tmp", "/dev/shm")
 """Everything a sandboxed process can write to (the rest of its root is read-only)."""
+
+HARVEST_BYTES = 32 << 20
+"""Most compiled-cache bytes a warm-up episode hands back."""
 
 WATCH_EVERY_S = 0.01
 MEMORY_EVERY = 5
@@ -200,8 +205,30 @@ def _fresh_places() -> None:
                     with contextlib.suppress(OSError):
                         os.chmod(os.path.join(root, name), stat.S_IRWXU)
             _empty(place)
+
+
+def _seed_cache() -> None:
+    """The compiled kernels the runner seeds, copied where numba writes (read at each episode's
+    start: the runner adds the submission's own after its warm-up episode)."""
     if Path(NUMBA_SEED).is_dir():
         shutil.copytree(NUMBA_SEED, NUMBA_CACHE, dirs_exist_ok=True)
+
+
+def _harvest() -> dict[str, str]:
+    """The numba caches the episode compiled (``<folder>/<file>.nbi|.nbc``, at most
+    HARVEST_BYTES in all), base64-encoded: what the runner seeds later episodes with after its
+    warm-up episode. Nothing else the episode wrote leaves the sandbox."""
+    found: dict[str, str] = {}
+    total = 0
+    for path in sorted(Path(NUMBA_CACHE).glob("*/*")):
+        if path.suffix not in (".nbi", ".nbc") or not path.is_file() or path.is_symlink():
+            continue
+        data = path.read_bytes()
+        total += len(data)
+        if total > HARVEST_BYTES:
+            break
+        found[f"{path.parent.name}/{path.name}"] = base64.b64encode(data).decode()
+    return found
 
 
 def _watch(pid: int, control: socket.socket, limits: dict) -> tuple[int | None, str | None]:
@@ -290,6 +317,7 @@ def main(argv: list[str]) -> None:
     ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_DUMPABLE, 0, 0, 0, 0)
     guard = seccomp.Guard(os.getpid())
     _fresh_places()
+    _seed_cache()
     _warm_up()
     if limits.pop("preload_torch", False):
         import torch  # noqa: F401  (imported once here instead of in every episode's child)
@@ -306,6 +334,8 @@ def main(argv: list[str]) -> None:
         if len(fds) != 1:
             return
         episode = socket.socket(fileno=fds[0])
+        with contextlib.suppress(OSError):
+            _seed_cache()
         pid = os.fork()
         if pid == 0:
             code = 0
@@ -319,13 +349,17 @@ def main(argv: list[str]) -> None:
                 os._exit(code)
         episode.close()
         exit_code, reason = _watch(pid, control, limits)
-        if _read_request(control) is None:
+        ending = _read_request(control)
+        if ending is None:
             return
         _kill_leftovers()
+        reply: dict[str, Any] = {"ended": True, "exit_code": exit_code, "reason": reason}
+        if len(ending) > 1 and ending[1] == "harvest":
+            reply["cache"] = _harvest()
         _fresh_places()
         sys.stdout.flush()
         sys.stderr.flush()
-        _send(control, {"ended": True, "exit_code": exit_code, "reason": reason})
+        _send(control, reply)
 
 
 if __name__ == "__main__":

@@ -17,13 +17,12 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import hashlib
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -108,9 +107,11 @@ def _python_binds() -> list[str]:
     return args
 
 
-def _package_binds() -> list[str]:
+def _package_binds(whole: bool = False) -> list[str]:
     # An empty tmpfs over the package, then only its allowed parts: a non-editable install
     # (inside site-packages, already bound) and an editable one (in a checkout) look the same.
+    if whole:
+        return ["--ro-bind", str(PACKAGE), str(PACKAGE)]
     args = ["--tmpfs", str(PACKAGE)]
     for part in PACKAGE_PARTS:
         path = PACKAGE / part
@@ -149,51 +150,6 @@ def _open_parents(args: list[str]) -> list[str]:
         out += args[i : i + 1 + takes]
         i += 1 + takes
     return out
-
-
-def stage_submission(folder: Path, files: Iterable[Path], stage: Path) -> Path:
-    """Copy exactly ``files`` of the submission folder into ``stage``, readable by the
-    sandbox's uid: a copy of its own per robot, so no two robots' sandboxes share an inode."""
-    root = folder.resolve()
-    stage.mkdir(parents=True, exist_ok=True)
-    stage.chmod(0o755)
-    for path in sorted(files):
-        full = (root / path).resolve()
-        if root not in full.parents:
-            raise SandboxUnavailable(f"{root / path}: leaves the submission folder")
-        target = stage / path
-        for parent in reversed(target.relative_to(stage).parents):
-            (stage / parent).mkdir(exist_ok=True)
-            (stage / parent).chmod(0o755)
-        shutil.copyfile(full, target)
-        target.chmod(0o444)
-    return stage
-
-
-def numba_seed(folder: Path, stage: Path) -> Path:
-    """Copy the compiled-code caches of this package's public kernels and of the submission
-    into ``stage``, laid out as numba's cache directory, so a sandbox loads instead of
-    compiling them (compiling a baseline's kernels takes longer than a decision may). They are
-    copies, read-only in the sandbox; what a policy writes into its cache stays in its /tmp.
-    The submission's caches lie outside its code digest: the pull-request check refuses them
-    in a pull request, so only caches this machine compiled itself are ever seeded."""
-    stage.mkdir(parents=True, exist_ok=True)
-    stage.chmod(0o755)
-    for source_dir in [
-        PACKAGE / "api",
-        *sorted({p.parent for p in folder.resolve().rglob("*.py")}),
-    ]:
-        cache = source_dir / "__pycache__"
-        if not cache.is_dir():
-            continue
-        # numba's user-provided locator: CACHE_DIR / "<parent>_<sha1(absolute source dir)>".
-        sub = stage / f"{source_dir.name}_{hashlib.sha1(str(source_dir).encode()).hexdigest()}"
-        for entry in cache.iterdir():
-            if entry.suffix in (".nbi", ".nbc") and entry.is_file():
-                sub.mkdir(mode=0o755, exist_ok=True)
-                shutil.copyfile(entry, sub / entry.name)
-                (sub / entry.name).chmod(0o444)
-    return stage
 
 
 def _as_root() -> bool:
@@ -256,11 +212,14 @@ def bwrap_command(
     command: list[str],
     folder: Path | None = None,
     fds: list[int] | None = None,
+    whole_package: bool = False,
 ) -> list[str]:
     """The full command that runs ``command`` in a sandbox where ``stage`` (a staged copy of the
     submission) appears, read-only, at ``folder`` (default: ``stage``'s own path). Descriptors
     the command needs (the filter, a user namespace) are opened and appended to ``fds``: pass
-    them to the process and close them after it started."""
+    them to the process and close them after it started. ``whole_package`` shows the whole
+    package, simulator included, not only what a policy needs (the check's one-process
+    comparison plays the simulator in its sandbox)."""
     fds = [] if fds is None else fds
     bwrap = _bwrap()
     identity, prefix = _identity(fds)
@@ -275,7 +234,7 @@ def bwrap_command(
         "--perms", "1777", "--size", str(limits.tmp_bytes), "--tmpfs", "/tmp",
         *_system_binds(),
         *_python_binds(),
-        *_package_binds(),
+        *_package_binds(whole_package),
         "--ro-bind", str(stage), where,
         "--ro-bind", str(seed), NUMBA_SEED,
         "--proc", "/proc",
