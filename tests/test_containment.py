@@ -171,7 +171,7 @@ def test_a_frame_cut_short_fails_the_episode_instead_of_hanging_the_host(sandbox
     reader.join(1.0)
     assert reader.is_alive()  # ...and the read never returns
     [error] = sandboxed["partial-frame"]
-    assert error is not None and "no answer in time" in error
+    assert error is not None and "no answer within 2 s" in error
 
 
 def test_a_deep_or_huge_answer_fails_the_episode_not_the_run(sandboxed: dict) -> None:
@@ -240,7 +240,7 @@ def test_a_factory_that_never_returns_stops_the_run_after_two_episodes(tmp_path:
     folder = write_case(tmp_path / "sleepy", Case("pass", setup="time.sleep(60)"))
     with IsolatedRunner(folder, ENTRY, setup_timeout=2.0) as runner:
         error = runner.run(small_spec(t_max=2)).error
-        assert error is not None and "no answer in time building the policy" in error
+        assert error is not None and "no answer within 2 s building the policy" in error
         with pytest.raises(PolicyStalled, match="2 episodes in a row"):
             runner.run(small_spec(t_max=2))
 

@@ -94,20 +94,22 @@ jobs:
           done
 
       - name: Run every method on the held-out maps (contributed ones sandboxed)
-        # Every track runs even if a method of one failed (heldout run goes on past it too and
-        # exits 1 at the end); the step fails after all of them.
+        # A method that fails (heldout run reports it, runs the others and exits 1) must not stop
+        # the others' publication: the failure is noted and reported as a warning once the site,
+        # without that method's held-out score, is uploaded.
         run: |
-          status=0
           for track in $TRACKS; do
             mre-bench heldout run --track "$track" --datasets "$HELDOUT" \
-              --records "$HELDOUT_RECORDS" --workers "$(nproc)" || status=1
+              --records "$HELDOUT_RECORDS" --workers "$(nproc)" \
+              || echo "HELDOUT_FAILED=a method's held-out run failed ($track)" >> "$GITHUB_ENV"
           done
-          exit "$status"
 
       - name: Score the held-out records
+        # The scores file is written before refusals (an incomplete record) exit 1: noted too.
         run: |
           mre-bench heldout score "$HELDOUT_RECORDS" --datasets "$HELDOUT" \
-            --out "$RUNNER_TEMP/heldout-scores.json"
+            --out "$RUNNER_TEMP/heldout-scores.json" \
+            || echo "HELDOUT_FAILED=a held-out record was refused" >> "$GITHUB_ENV"
 
       - name: Build the site, held-out results beside the public ones
         run: mre-bench heldout site "$RUNNER_TEMP/heldout-scores.json" --out "$RUNNER_TEMP/site"
@@ -126,6 +128,10 @@ jobs:
       - uses: actions/upload-pages-artifact@v3
         with:
           path: ${{ runner.temp }}/site
+
+      - name: Report a method whose held-out run or record failed (the site is uploaded)
+        if: ${{ env.HELDOUT_FAILED != '' }}
+        run: echo "::warning::$HELDOUT_FAILED; see the run and score steps"
 
   commit-scores:
     # Runs even when the held-out part of build fails: the public scores were uploaded first.

@@ -226,7 +226,7 @@ class IsolatedRunner:
                 box.begin(fields, self.setup_timeout, ctx.robot)
         except PolicyError as exc:
             error = str(exc)
-            stalled = "no answer in time" in exc.reason
+            stalled = "no answer within" in exc.reason
         if error is None:
             error = play(world, _RemoteTeam(self))
         for robot, box in enumerate(self.sandboxes):

@@ -59,6 +59,7 @@ class RobotSandbox:
         self.episode: socket.socket | None = None
         assert self.proc.stdout is not None
         self.output = OutputCapture(self.proc.stdout, runner.output_bytes)
+        self.setup_timeout = runner.setup_timeout
         self.ready_by = time.monotonic() + runner.setup_timeout
         self.ready = False
 
@@ -68,19 +69,22 @@ class RobotSandbox:
         try:
             reply = channel.receive(self.control, self.ready_by)
         except ChannelError as exc:
-            raise self._broken(robot, 0, exc, " starting the sandbox") from None
+            raise self._broken(robot, 0, exc, " starting the sandbox", self.setup_timeout) from None
         if reply.get("ready") is not True:
             self.kill()
             why = reply.get("error") or reply
             raise PolicyError(robot, 0, f"policy sandbox failed to start: {why}")
         self.ready = True
 
-    def _broken(self, robot: int, step: int, exc: ChannelError, doing: str) -> PolicyError:
-        """The error for an answer that did not come whole and in time; the sandbox is killed."""
+    def _broken(
+        self, robot: int, step: int, exc: ChannelError, doing: str, limit: float
+    ) -> PolicyError:
+        """The error for an answer that did not come whole within ``limit`` seconds, or came
+        broken; the sandbox is killed."""
         late = exc.late
         self.kill()
         if late:
-            return PolicyError(robot, step, f"no answer in time{doing} (stopped)")
+            return PolicyError(robot, step, f"no answer within {limit:g} s{doing} (stopped)")
         if exc.closed:
             said = _last_line(self.output.take())
             why = f"policy sandbox died{doing} (exit code {self.proc.poll()})"
@@ -96,7 +100,7 @@ class RobotSandbox:
         except (ChannelError, OSError) as exc:
             ours.close()
             error = exc if isinstance(exc, ChannelError) else ChannelError(str(exc), closed=True)
-            raise self._broken(robot, 0, error, " building the policy") from None
+            raise self._broken(robot, 0, error, " building the policy", timeout) from None
         finally:
             theirs.close()
         ours.setblocking(False)
@@ -115,7 +119,7 @@ class RobotSandbox:
         except ChannelError as exc:
             if exc.closed and not exc.late:
                 raise PolicyError(robot, step, self._ended_why(doing)) from None
-            raise self._broken(robot, step, exc, doing) from None
+            raise self._broken(robot, step, exc, doing, timeout) from None
         if "error" in reply:
             raise PolicyError(robot, step, str(reply["error"]))
         return reply
