@@ -14,6 +14,7 @@ import subprocess
 import sys
 import tempfile
 import textwrap
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -437,9 +438,15 @@ def main() -> None:
     results["probe"] = run_probe(weak=False)
     results["weak probe"] = run_probe(weak=True)
     with tempfile.TemporaryDirectory(prefix="mre-hostile-") as where:
-        for name, case in CASES.items():
-            folder = write_case(Path(where) / name.replace("-", "_"), case)
-            results[name] = play_sandboxed(folder, case)
+        # Three cases at a time: most of a case is waiting (sandboxes starting, a limit running
+        # out), and each has sandboxes of its own.
+        def play(name: str) -> list[str | None]:
+            return play_sandboxed(
+                write_case(Path(where) / name.replace("-", "_"), CASES[name]), CASES[name]
+            )
+
+        with ThreadPoolExecutor(3) as pool:
+            results.update(zip(CASES, pool.map(play, CASES), strict=True))
     print(json.dumps(results))
 
 

@@ -373,7 +373,8 @@ def _other() -> None:  # a second command, so "check" stays a subcommand as in m
 @pytest.mark.slow
 def test_check_command_prints_each_item_and_sets_the_exit_code(tmp_path: Path) -> None:
     runner = CliRunner()
-    good = runner.invoke(cli, ["check", str(BASELINES[0])])
+    light = next(p for p in BASELINES if p.name == "nearest_frontier")  # no torch to start
+    good = runner.invoke(cli, ["check", str(light)])
     assert good.exit_code == 0, good.output
     assert good.output.count("✓") == len(ITEMS)
     assert all(name in good.output for name in ITEMS)
@@ -387,5 +388,5 @@ def test_check_command_prints_each_item_and_sets_the_exit_code(tmp_path: Path) -
     assert not_a_folder.exit_code == 2
     assert "not a folder" in not_a_folder.output
 
-    unknown = runner.invoke(cli, ["check", str(BASELINES[0]), "--dataset", "usar-v9"])
+    unknown = runner.invoke(cli, ["check", str(light), "--dataset", "usar-v9"])
     assert unknown.exit_code == 2 and "usar-v9" in unknown.output

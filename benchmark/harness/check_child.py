@@ -26,11 +26,12 @@ from benchmark.api.policy import describe, printable
 from benchmark.harness.check_child_main import HEADER, Job, processes
 from benchmark.harness.isolation import SETUP_TIMEOUT_S
 from benchmark.harness.sandbox import (
+    PACKAGE,
     Limits,
     bwrap_command,
     closing_fds,
 )
-from benchmark.harness.sandbox_files import numba_seed, stage_submission
+from benchmark.harness.sandbox_files import numba_seed, seed_caches, stage_submission
 from benchmark.harness.submission import digest_files
 from benchmark.sim.episode import EpisodeResult, EpisodeSpec
 from benchmark.sim.trajectory import Trajectory, TrajectoryFormatError
@@ -67,9 +68,10 @@ class _NoReport(Exception):
         self.ended = ended
 
 
-def play_in_child(job: Job, sandboxed: bool) -> _Played:
+def play_in_child(job: Job, sandboxed: bool, seed: Path | None = None) -> _Played:
     """Run ``job`` in a child process, in a sandbox or (trusted) not, and read its report; the
-    child and everything it started are dead when this returns."""
+    child and everything it started are dead when this returns. ``seed``: compiled caches a
+    runner's warm-up made of the submission's own kernels, for the sandbox."""
     played = _Played()
     read_fd, write_fd = os.pipe()
     with contextlib.ExitStack() as stack:
@@ -80,7 +82,7 @@ def play_in_child(job: Job, sandboxed: bool) -> _Played:
             with closing_fds(fds):
                 if sandboxed:
                     stage = stack.enter_context(tempfile.TemporaryDirectory(prefix="mre-check-"))
-                    command = _sandbox_command(job.folder, Path(stage), command, fds)
+                    command = _sandbox_command(job.folder, Path(stage), command, fds, seed)
                 # Trusted, what the code prints reaches the terminal, as in process.
                 output = subprocess.PIPE if sandboxed else None
                 proc = subprocess.Popen(
@@ -118,14 +120,21 @@ def play_in_child(job: Job, sandboxed: bool) -> _Played:
     return played
 
 
-def _sandbox_command(folder: Path, stage: Path, command: list[str], fds: list[int]) -> list[str]:
+def _sandbox_command(
+    folder: Path, stage: Path, command: list[str], fds: list[int], warmed: Path | None
+) -> list[str]:
     """The sandbox of :mod:`benchmark.harness.sandbox` over a staged copy of the submission,
     with the whole package bound read-only over the public parts it shows a policy: this
-    sandbox runs the simulator too. The code sees the check's short episode, nothing else of
+    sandbox runs the simulator too, so numba's seed holds the package's compiled kernels (this
+    machine's own) beside ``warmed``. The code sees the check's short episode, nothing else of
     the host."""
     stage.chmod(0o755)
     code = stage_submission(folder, digest_files(folder), stage / "code")
-    seed = numba_seed(folder, stage / "numba")
+    parts = tuple(p.parent.name for p in PACKAGE.glob("*/__pycache__"))
+    seed = numba_seed(folder, stage / "numba", parts)
+    if warmed is not None:
+        seed_caches(seed, {str(p.relative_to(warmed)): p.read_bytes()
+                           for p in warmed.glob("*/*") if p.is_file()})  # fmt: skip
     return bwrap_command(code, seed, Limits(), command, folder=folder, fds=fds, whole_package=True)
 
 

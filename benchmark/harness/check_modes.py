@@ -56,13 +56,18 @@ def sandboxed_items(
         b = b_again = None
         if second is not None:
             b, b_again = runner.run(second), runner.run(second)
+        together = None
+        if one_process:  # with the kernels the runner's warm-up compiled
+            together = _one_process_isolation(
+                folder, manifest, first, a, decision_timeout, runner.seed
+            )
     entry = CheckItem(
         ENTRY_POINT,
         True,
         f"{manifest.entry_point} imports in the sandbox and builds every robot's policy",
     )
-    if one_process:
-        isolation = _one_process_isolation(folder, manifest, first, a, decision_timeout)
+    if together is not None:
+        isolation = together
     elif a.error is None:
         isolation = CheckItem(
             ISOLATION,
@@ -83,14 +88,16 @@ def _one_process_isolation(
     first: EpisodeSpec,
     isolated: EpisodeResult,
     decision_timeout: float,
+    seed: Path,
 ) -> CheckItem:
     """Item 5 of the sandboxed check: the first episode played twice with the whole team in one
-    process, in a sandbox of its own, against ``isolated``."""
+    process, in a sandbox of its own, against ``isolated``; ``seed`` is the numba seed of the
+    runner that played ``isolated``."""
     n = first.rules.n_robots
     memory = Limits().memory_bytes
     limits = Limits(memory_bytes=None if memory is None else memory * n)  # the team's, together
     job = Job(folder.resolve(), manifest.entry_point, (first, first), decision_timeout, limits)
-    played = play_in_child(job, sandboxed=True)
+    played = play_in_child(job, sandboxed=True, seed=seed)
     doing = f"{first.label}, the team in one process (sandboxed)"
     if played.failure is not None or played.entry is not None:
         return CheckItem(ISOLATION, False, f"{doing}: {played.failure or played.entry}")

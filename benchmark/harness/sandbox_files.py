@@ -36,19 +36,21 @@ def stage_submission(folder: Path, files: Iterable[Path], stage: Path) -> Path:
     return stage
 
 
-def numba_seed(folder: Path, stage: Path) -> Path:
-    """Copy the compiled-code caches of this package's public kernels into ``stage``, laid out
-    as numba's cache directory, so a sandbox loads instead of compiling them. A submission's
-    own caches are never copied: they lie outside its code digest (a cache is a pickle, and
-    could make the same code behave otherwise); the runner seeds them from a warm-up episode
-    played in the sandbox instead (:func:`seed_caches`). ``folder`` is unused, kept for
-    callers."""
+def numba_seed(folder: Path, stage: Path, parts: tuple[str, ...] = ("api",)) -> Path:
+    """Copy the compiled-code caches of this package's kernels (of its ``parts``: the public
+    ones by default) into ``stage``, laid out as numba's cache directory, so a sandbox loads
+    instead of compiling them. A submission's own caches are never copied: they lie outside its
+    code digest (a cache is a pickle, and could make the same code behave otherwise); the
+    runner seeds them from a warm-up episode played in the sandbox instead
+    (:func:`seed_caches`). ``folder`` is unused, kept for callers."""
     del folder
     stage.mkdir(parents=True, exist_ok=True)
     stage.chmod(0o755)
-    source_dir = PACKAGE / "api"
-    cache = source_dir / "__pycache__"
-    if cache.is_dir():
+    for part in parts:
+        source_dir = PACKAGE / part
+        cache = source_dir / "__pycache__"
+        if not cache.is_dir():
+            continue
         # numba's user-provided locator: CACHE_DIR / "<parent>_<sha1(absolute source dir)>".
         sub = stage / f"{source_dir.name}_{hashlib.sha1(str(source_dir).encode()).hexdigest()}"
         for entry in cache.iterdir():
