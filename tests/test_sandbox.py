@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import os
 import socket
-import textwrap
 import uuid
 from pathlib import Path
 
 import pytest
+from containment_cases import Case, write_case
 from test_interface import small_spec
 
 from benchmark.harness import sandbox
@@ -34,27 +34,7 @@ pytestmark = [
 
 def hostile(folder: Path, attempt: str, setup: str = "") -> Path:
     """A submission whose every decision runs ``attempt``, raising ESCAPED if it works."""
-    folder.mkdir(parents=True, exist_ok=True)
-    body = textwrap.indent(textwrap.dedent(attempt).strip(), " " * 8)
-    (folder / "policy.py").write_text(
-        "import os, pathlib, socket, subprocess, sys, time\n"
-        "from benchmark.api import Action\n"
-        f"{textwrap.dedent(setup)}\n"
-        "class Hostile:\n"
-        "    def __init__(self, ctx):\n"
-        "        self.robot = ctx.robot\n"
-        "    def act(self, obs):\n"
-        "        robot, step = self.robot, obs.step\n"
-        f"{body}\n"
-        "        return Action(move=0)\n"
-        "def make_policy(ctx):\n"
-        "    return Hostile(ctx)\n"
-    )
-    (folder / "submission.toml").write_text(
-        f'name = "{folder.name}"\nversion = "1"\nauthors = ["x"]\ndescription = "x"\n'
-        f'entry_point = "{ENTRY}"\n'
-    )
-    return folder
+    return write_case(folder, Case(attempt, setup))
 
 
 def in_process(folder: Path, t_max: int = 4) -> str | None:

@@ -10,6 +10,7 @@ which, never a hang, a huge allocation or a ``RecursionError`` in the runner.
 from __future__ import annotations
 
 import json
+import os
 import pickle
 import re
 import select
@@ -36,14 +37,15 @@ class ChannelError(Exception):
         self.late, self.closed = late, closed
 
 
-def _read_exact(sock: socket.socket, size: int, deadline: float) -> bytes:
+def _read_exact(source: socket.socket | int, size: int, deadline: float) -> bytes:
+    fd = source if isinstance(source, int) else source.fileno()
     buf = bytearray()
     while len(buf) < size:
         left = deadline - time.monotonic()
-        if left <= 0 or not select.select([sock], [], [], left)[0]:
+        if left <= 0 or not select.select([fd], [], [], left)[0]:
             raise ChannelError("no complete answer in time", late=True)
         try:
-            chunk = sock.recv(min(size - len(buf), 1 << 16))
+            chunk = os.read(fd, min(size - len(buf), 1 << 16))
         except BlockingIOError:
             continue
         except OSError as exc:
@@ -54,12 +56,18 @@ def _read_exact(sock: socket.socket, size: int, deadline: float) -> bytes:
     return bytes(buf)
 
 
-def read_frame(sock: socket.socket, deadline: float, cap: int = MAX_FRAME) -> bytes:
-    """One whole frame, by ``deadline`` (a :func:`time.monotonic` value)."""
-    size = int.from_bytes(_read_exact(sock, 4, deadline), "big", signed=True)
+def frame(data: bytes) -> bytes:
+    """``data`` as one frame: its length first."""
+    return len(data).to_bytes(4, "big", signed=True) + data
+
+
+def read_frame(source: socket.socket | int, deadline: float, cap: int = MAX_FRAME) -> bytes:
+    """One whole frame from a socket or a pipe's descriptor, by ``deadline`` (a
+    :func:`time.monotonic` value)."""
+    size = int.from_bytes(_read_exact(source, 4, deadline), "big", signed=True)
     if not 0 <= size <= cap:
         raise ChannelError(f"an answer of {size} bytes (the limit is {cap})")
-    return _read_exact(sock, size, deadline)
+    return _read_exact(source, size, deadline)
 
 
 def depth(data: bytes) -> int:
@@ -93,7 +101,7 @@ def send(sock: socket.socket, request: object, deadline: float) -> None:
     """Send ``request`` (pickled: the sandbox trusts the runner, never the other way round)
     by ``deadline``, however little the sandbox reads."""
     data = pickle.dumps(request, protocol=pickle.HIGHEST_PROTOCOL)
-    view = memoryview(len(data).to_bytes(4, "big", signed=True) + data)
+    view = memoryview(frame(data))
     while view:
         left = deadline - time.monotonic()
         if left <= 0 or not select.select([], [sock], [], left)[1]:

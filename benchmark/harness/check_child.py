@@ -7,10 +7,8 @@ from __future__ import annotations
 
 import base64
 import contextlib
-import json
 import os
 import pickle
-import select
 import signal
 import subprocess
 import sys
@@ -23,7 +21,9 @@ from pathlib import Path
 from typing import IO, Any
 
 from benchmark.api.policy import describe, printable
-from benchmark.harness.check_child_main import HEADER, Job, processes
+from benchmark.harness import channel
+from benchmark.harness.channel import ChannelError
+from benchmark.harness.check_child_main import Job, processes
 from benchmark.harness.isolation import SETUP_TIMEOUT_S
 from benchmark.harness.sandbox import (
     PACKAGE,
@@ -175,32 +175,16 @@ class _Tail:
 
 
 def _read_report(fd: int, deadline: float) -> dict[str, Any]:
-    """One length-prefixed JSON object from ``fd``, whole before ``deadline``, at most
-    :data:`_REPORT_BYTES`; decoding errors (depth included) are a :class:`_NoReport`."""
-    (size,) = HEADER.unpack(_read_exactly(fd, HEADER.size, deadline))
-    if size > _REPORT_BYTES:
-        raise _NoReport(f"announced a report of {size} bytes (at most {_REPORT_BYTES})")
-    data = _read_exactly(fd, size, deadline)
+    """One framed JSON object from ``fd`` (:mod:`benchmark.harness.channel`), whole before
+    ``deadline``, at most :data:`_REPORT_BYTES`; anything else is a :class:`_NoReport`."""
     try:
-        report = json.loads(data)
-    except (ValueError, RecursionError) as exc:
-        raise _NoReport(f"sent a report that is not JSON ({describe(exc, 200)})") from None
-    if not isinstance(report, dict):
-        raise _NoReport(f"sent {describe(report, 200)} instead of a report")
-    return report
-
-
-def _read_exactly(fd: int, size: int, deadline: float) -> bytes:
-    data = bytearray()
-    while len(data) < size:
-        left = deadline - time.monotonic()
-        if left <= 0 or not select.select([fd], [], [], left)[0]:
-            raise _NoReport("timeout")
-        chunk = os.read(fd, min(size - len(data), 1 << 20))
-        if not chunk:
-            raise _NoReport("ended", ended=True)
-        data += chunk
-    return bytes(data)
+        return channel.decode(channel.read_frame(fd, deadline, _REPORT_BYTES))
+    except ChannelError as exc:
+        if exc.late:
+            raise _NoReport("timeout") from None
+        if exc.closed:
+            raise _NoReport("ended", ended=True) from None
+        raise _NoReport(f"sent {exc}") from None
 
 
 def _failure(

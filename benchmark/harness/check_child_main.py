@@ -11,7 +11,6 @@ import multiprocessing
 import os
 import pickle
 import signal
-import struct
 import sys
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
@@ -20,7 +19,8 @@ from types import FrameType, MappingProxyType
 from typing import Any
 
 from benchmark.api.policy import Observation, PolicyError, RobotContext, describe
-from benchmark.harness.isolation import SETUP_TIMEOUT_S
+from benchmark.harness import channel
+from benchmark.harness.isolation import SETUP_TIMEOUT_S, obs_fields
 from benchmark.harness.sandbox import Limits
 from benchmark.harness.submission import MANIFEST_NAME, SubmissionError, load_factory
 from benchmark.sim.episode import (
@@ -33,8 +33,6 @@ from benchmark.sim.episode import (
     run_episode,
 )
 from benchmark.sim.watchdog import DecisionTimer
-
-HEADER = struct.Struct(">Q")
 
 
 @dataclass(frozen=True)
@@ -129,8 +127,7 @@ def _reported(result: EpisodeResult) -> dict[str, Any]:
 
 
 def _send(fd: int, report: dict[str, Any]) -> None:
-    data = json.dumps(report, allow_nan=False).encode()
-    data = HEADER.pack(len(data)) + data
+    data = channel.frame(json.dumps(report, allow_nan=False).encode())
     while data:
         data = data[os.write(fd, data) :]
 
@@ -232,18 +229,7 @@ class _ForkedTeam:
         return reply
 
     def act(self, robot: int, obs: Observation) -> object:
-        fields = (
-            obs.robot,
-            obs.step,
-            obs.position,
-            obs.local_map,
-            obs.teammate_positions,
-            obs.teammate_seen_at,
-            dict(obs.messages),
-            obs.exchanged_with,
-            obs.goal_unreachable,
-        )
-        self.conns[robot].send(fields)
+        self.conns[robot].send(obs_fields(obs))
         kind, value = self._receive(robot, obs.step, self.timeout)
         if kind == "error":
             raise PolicyError(robot, obs.step, str(value))

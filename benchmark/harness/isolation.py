@@ -74,7 +74,8 @@ def _context_fields(
     }
 
 
-def _obs_fields(obs: Observation) -> tuple:
+def obs_fields(obs: Observation) -> tuple:
+    """An observation as the tuple a policy process rebuilds it from (plain, picklable)."""
     return (
         obs.robot,
         obs.step,
@@ -251,7 +252,7 @@ class _RemoteTeam:
 
     def act(self, robot: int, obs: Observation) -> object:
         reply = self.runner.sandboxes[robot].ask_episode(
-            ("obs", _obs_fields(obs)), self.runner.decision_timeout, robot, obs.step
+            ("obs", obs_fields(obs)), self.runner.decision_timeout, robot, obs.step
         )
         return _action(reply)
 
@@ -273,4 +274,4 @@ class _WarmUpTeam:
     def act(self, robot: int, obs: Observation) -> object:
         if robot != 0:
             return Action.stay()
-        return _action(self.box.ask_episode(("obs", _obs_fields(obs)), self.timeout, 0, obs.step))
+        return _action(self.box.ask_episode(("obs", obs_fields(obs)), self.timeout, 0, obs.step))
