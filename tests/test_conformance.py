@@ -1,5 +1,5 @@
-"""The public conformance check: every bundled baseline passes, and each way a submission can be
-wrong fails the item it should, with a message that says where.
+"""The public conformance check: each way a submission can be wrong fails the item it should,
+with a message that says where (every bundled baseline passing it: tests/test_bundled_checks.py).
 
 Items 1 and 2 execute nothing. The tests of items 3 to 6 that are not marked slow run the check
 ``trusted`` (the code unsandboxed in a child process; the isolated run in the sandbox), the slow
@@ -82,18 +82,6 @@ def failed_item(report: CheckReport, name: str) -> str:
 
 
 # ------------------------------------------------------------------------------ the baselines
-
-
-def test_the_check_finds_the_bundled_baselines() -> None:
-    assert {"nearest_frontier", "random_walk"} <= {p.name for p in BASELINES}
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("folder", BASELINES, ids=[p.name for p in BASELINES])
-def test_every_bundled_baseline_passes_the_check(folder: Path) -> None:
-    report = check_submission(folder)
-    assert report.ok, report.failures
-    assert [item.name for item in report.items] == list(ITEMS)
 
 
 # ------------------------------------------------------------------------------ items 1 to 3

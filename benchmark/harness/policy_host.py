@@ -48,6 +48,9 @@ WRITABLE = ("/tmp", "/dev/shm")
 HARVEST_BYTES = 32 << 20
 """Most compiled-cache bytes a warm-up episode hands back."""
 
+END_GRACE_S = 0.5
+"""How long the end of an episode waits for a child that is exiting anyway (its socket closed)."""
+
 WATCH_EVERY_S = 0.01
 MEMORY_EVERY = 5
 """The process count is checked every WATCH_EVERY_S, the memory every MEMORY_EVERY-th time."""
@@ -251,6 +254,9 @@ def _watch(pid: int, control: socket.socket, limits: dict) -> tuple[int | None, 
                 os.close(pidfd)
                 pidfd = -1
             if control.fileno() in ready:
+                if code is None and pidfd >= 0 and select.select([pidfd], [], [], END_GRACE_S)[0]:
+                    # the runner saw the episode's socket close as the child died: its status
+                    code = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
                 return code, reason
             if reason is not None:
                 continue
