@@ -49,6 +49,11 @@ SETUP_TIMEOUT_S = 120.0
 WARM_UP_STEPS = 12
 """Length of the warm-up episode in which a submission's own numba kernels compile."""
 
+KERNEL_WORDS = ("planning", "frontier", "path_distances", "information_gain", "numba",
+                "benchmark.dme_drl", "benchmark.mappo")  # fmt: skip
+"""Words in a submission's code that say it calls the public kernels (or builds on a package
+that does)."""
+
 STALLED_EPISODES = 2
 """Episodes in a row in which a robot's policy was not built in time before a run stops."""
 
@@ -124,21 +129,20 @@ class IsolatedRunner:
         Path(self._stage.name).chmod(0o755)
         self.seed = numba_seed(self.folder, Path(self._stage.name) / "numba")
         self._copies: list[Path] = []
-        fields = dataclasses.asdict(self.limits)
-        fields["preload_torch"] = any(
-            "torch" in (self.folder / p).read_text(errors="replace")
-            for p in self.files
-            if p.suffix == ".py"
+        code = "\n".join(
+            (self.folder / p).read_text(errors="replace") for p in self.files if p.suffix == ".py"
         )
+        # What each policy host loads before it forks an episode's process, so that no episode
+        # pays for it: PyTorch, the public kernels (about 1 s of CPU a sandbox: numba). Read off
+        # the code's text; a policy that hides its use only loads them in every episode.
+        fields = dataclasses.asdict(self.limits)
+        fields["preload_torch"] = "torch" in code
+        fields["warm_kernels"] = any(word in code for word in KERNEL_WORDS)
         self.host_limits = json.dumps(fields)
         self.sandboxes: list[RobotSandbox] = []
         self.outputs: dict[int, str] = {}
         self._stalled = 0
-        self._warm = any(
-            "numba" in (self.folder / p).read_text(errors="replace")
-            for p in self.files
-            if p.suffix == ".py"
-        )
+        self._warm = "numba" in code
         """Whether the submission has numba kernels of its own, compiled by a warm-up episode."""
 
     def __enter__(self) -> IsolatedRunner:

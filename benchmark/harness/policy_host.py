@@ -324,7 +324,8 @@ def main(argv: list[str]) -> None:
     guard = seccomp.Guard(os.getpid())
     _fresh_places()
     _seed_cache()
-    _warm_up()
+    if limits.pop("warm_kernels", True):
+        _warm_up()
     if limits.pop("preload_torch", False):
         import torch  # noqa: F401  (imported once here instead of in every episode's child)
     shared = _shared_writable()
