@@ -83,10 +83,19 @@ def as_nobody(command: list[str], stage: Path) -> list[str]:
 def drive(identity: str) -> dict:
     command = [sys.executable, str(HERE / "containment_cases.py")]
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST")}
-    with tempfile.TemporaryDirectory(prefix="mre-as-nobody-") as stage:
+    with (
+        tempfile.TemporaryDirectory(prefix="mre-as-nobody-") as stage,
+        tempfile.TemporaryDirectory(prefix="mre-nobody-numba-") as cache,
+    ):
         if identity == "uid 65534":
             command = as_nobody(command, Path(stage))
-            env.update(HOME="/tmp", TMPDIR="/tmp")
+            # uid 65534 may not write the package's own caches, so numba would compile the
+            # simulator again: a copy of them where it may
+            parts = tuple(p.parent.name for p in sandbox.PACKAGE.glob("*/__pycache__"))
+            numba_seed(HERE, Path(cache), parts)
+            for path in [Path(cache), *Path(cache).rglob("*")]:
+                path.chmod(0o777 if path.is_dir() else 0o666)
+            env.update(HOME="/tmp", TMPDIR="/tmp", NUMBA_CACHE_DIR=cache)
         done = subprocess.run(command, capture_output=True, text=True, timeout=600, env=env)
     assert done.returncode == 0, done.stderr[-4000:]
     results = json.loads(done.stdout.strip().splitlines()[-1])
