@@ -4,7 +4,8 @@
 :func:`misbehaving_policy` is a random mover that does something wrong as robot 1 at step 5 of
 the episodes that start in chosen corners (by default top-left), so one run holds failed
 episodes and good ones side by side. :func:`descendants` and :func:`still_alive` find the
-processes a run started, to show it left none behind.
+processes a run started, to show it left none behind. :data:`SHARED_STATE` is a team that
+talks through a module global, which only a one-process run lets it do.
 """
 
 from __future__ import annotations
@@ -181,3 +182,28 @@ def still_alive(pids: set[int], wait_s: float) -> set[int]:
         if not alive or time.monotonic() > deadline:
             return alive
         time.sleep(0.05)
+
+
+SHARED_STATE = """\
+from benchmark.api.policy import Action
+
+_board = {}  # one dict for the whole team in one process; one per robot when isolated
+
+
+class Policy:
+    def __init__(self, ctx):
+        self.robot = ctx.robot
+        if ctx.robot == 0:
+            _board.clear()
+
+    def act(self, obs):
+        if self.robot == 0:
+            _board["leader"] = obs.position
+            return Action.stay()
+        # A follower that "hears" the leader through the module goes south; alone, it stays.
+        return Action(move=5 if "leader" in _board else 0)
+
+
+def make_policy(ctx):
+    return Policy(ctx)
+"""

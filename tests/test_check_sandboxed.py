@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 import typer
-from submission_folders import manifest_text, write_submission
+from submission_folders import SHARED_STATE, manifest_text, write_submission
 from typer.testing import CliRunner
 
 from benchmark.cli.check import check_command
@@ -163,28 +163,6 @@ def test_without_a_sandbox_the_default_refuses_and_names_trusted(
     assert "".join(f"mre-bench check --trusted {folder}".split()) in said
     assert "yourowncodeonly" in said
     assert list(outside.iterdir()) == []  # refused before any of its code ran
-
-
-SHARED_STATE = """\
-from benchmark.api.policy import Action
-
-_board = {}  # one dict for the whole team in one process; one per robot when isolated
-
-
-class Policy:
-    def __init__(self, ctx):
-        self.robot = ctx.robot
-
-    def act(self, obs):
-        if self.robot == 0:
-            _board["leader"] = obs.position
-            return Action.stay()
-        return Action(move=5 if "leader" in _board else 0)
-
-
-def make_policy(ctx):
-    return Policy(ctx)
-"""
 
 
 def test_trusted_without_a_sandbox_isolates_each_policy_in_a_process(

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 import typer
+from submission_folders import SHARED_STATE
 from typer.testing import CliRunner
 
 from benchmark import PACKAGE_ROOT
@@ -236,31 +237,6 @@ def test_policy_seeded_from_the_os_fails_determinism(tmp_path: Path) -> None:
     assert "not deterministic even in one process" in isolation.detail
     episode = report.item(EPISODE)
     assert episode is not None and episode.ok  # every action it plays is valid
-
-
-SHARED_STATE = """\
-from benchmark.api.policy import Action
-
-_board = {}  # one dict for the whole team in one process; one per robot when isolated
-
-
-class Policy:
-    def __init__(self, ctx):
-        self.robot = ctx.robot
-        if ctx.robot == 0:
-            _board.clear()
-
-    def act(self, obs):
-        if self.robot == 0:
-            _board["leader"] = obs.position
-            return Action.stay()
-        # A follower that "hears" the leader through the module goes south; alone, it stays.
-        return Action(move=5 if "leader" in _board else 0)
-
-
-def make_policy(ctx):
-    return Policy(ctx)
-"""
 
 
 @pytest.mark.parametrize("trusted", [True, pytest.param(False, marks=pytest.mark.slow)])

@@ -29,7 +29,7 @@ import numpy as np
 from benchmark.api.policy import Action, Observation, PolicyError, RobotContext
 from benchmark.harness import channel
 from benchmark.harness.channel import ChannelError
-from benchmark.harness.robot_sandbox import END_TIMEOUT_S, RobotSandbox
+from benchmark.harness.robot_sandbox import END_TIMEOUT_S, LateAnswer, RobotSandbox
 from benchmark.harness.sandbox import Limits, require_sandbox
 from benchmark.harness.sandbox_files import numba_seed, seed_caches, stage_submission
 from benchmark.harness.submission import digest_files
@@ -169,20 +169,15 @@ class IsolatedRunner:
         return self._copies[robot]
 
     def _ready(self, n: int) -> None:
+        """A live sandbox for each of ``n`` robots: the ones there, dead ones replaced."""
         if len(self.sandboxes) != n:
             for box in self.sandboxes:
                 box.kill()
-            self.sandboxes = []
-        for i in range(n):
-            if i < len(self.sandboxes) and self.sandboxes[i].alive():
-                continue
-            if i < len(self.sandboxes):
-                self.sandboxes[i].kill()
-            box = RobotSandbox(self, self._copy(i))
-            if i < len(self.sandboxes):
-                self.sandboxes[i] = box
-            else:
-                self.sandboxes.append(box)
+            self.sandboxes = [RobotSandbox(self, self._copy(i)) for i in range(n)]
+        for i, box in enumerate(self.sandboxes):
+            if not box.alive():
+                box.kill()  # its sockets and output
+                self.sandboxes[i] = RobotSandbox(self, self._copy(i))
 
     def warm_up(self, spec: EpisodeSpec) -> int:
         """Play robot 0 of a short episode on a map drawn here (the same size, rules and starts
@@ -231,7 +226,7 @@ class IsolatedRunner:
                 box.begin(fields, self.setup_timeout, ctx.robot)
         except PolicyError as exc:
             error = str(exc)
-            stalled = "no answer within" in exc.reason
+            stalled = isinstance(exc, LateAnswer)
         if error is None:
             error = play(world, _RemoteTeam(self))
         for robot, box in enumerate(self.sandboxes):

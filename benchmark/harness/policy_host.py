@@ -184,30 +184,21 @@ def _kill_leftovers() -> None:
             pass
 
 
-def _empty(place: str) -> None:
-    """Remove everything under ``place``, folders a policy made unreadable (chmod 000) too."""
-    for entry in Path(place).iterdir():
-        with contextlib.suppress(OSError):
-            if entry.is_dir() and not entry.is_symlink():
-                for root, dirs, _ in os.walk(entry, onerror=None):
-                    for name in dirs:
-                        with contextlib.suppress(OSError):
-                            os.chmod(os.path.join(root, name), stat.S_IRWXU)
-                os.chmod(entry, stat.S_IRWXU)
-                shutil.rmtree(entry, ignore_errors=True)
-            else:
-                entry.unlink()
-
-
 def _fresh_places() -> None:
+    """Empty every writable place, folders a policy made unreadable (chmod 000) too: walking
+    top-down, each folder is opened up before the walk goes into it."""
     for place in WRITABLE:
         with contextlib.suppress(OSError):
-            # a folder made unreadable hides what is inside from os.walk: open them all first
             for root, dirs, _ in os.walk(place):
                 for name in dirs:
                     with contextlib.suppress(OSError):
                         os.chmod(os.path.join(root, name), stat.S_IRWXU)
-            _empty(place)
+            for entry in Path(place).iterdir():
+                with contextlib.suppress(OSError):
+                    if entry.is_dir() and not entry.is_symlink():
+                        shutil.rmtree(entry, ignore_errors=True)
+                    else:
+                        entry.unlink()
 
 
 def _seed_cache() -> None:
@@ -281,19 +272,6 @@ def _watch(pid: int, control: socket.socket, limits: dict) -> tuple[int | None, 
             os.close(pidfd)
 
 
-def _read_request(control: socket.socket) -> Any:
-    conn = Connection(os.dup(control.fileno()))
-    try:
-        return conn.recv()
-    finally:
-        conn.close()
-
-
-def _send(control: socket.socket, reply: dict[str, Any]) -> None:
-    data = _encode(reply)
-    control.sendall(len(data).to_bytes(4, "big", signed=True) + data)
-
-
 def _warm_up() -> None:
     # Load the public kernels once, here, so every forked child starts with them loaded.
     from benchmark.api import planning
@@ -318,7 +296,8 @@ def _shared_writable() -> list[str]:
 
 def main(argv: list[str]) -> None:
     fd, folder, entry_point, limits_json = argv
-    control = socket.socket(fileno=int(fd))
+    control = socket.socket(fileno=int(fd))  # select() and the episodes' descriptors
+    conn = Connection(os.dup(control.fileno()))  # requests and replies, framed
     limits = json.loads(limits_json)
     ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_DUMPABLE, 0, 0, 0, 0)
     guard = seccomp.Guard(os.getpid())
@@ -330,11 +309,13 @@ def main(argv: list[str]) -> None:
         import torch  # noqa: F401  (imported once here instead of in every episode's child)
     shared = _shared_writable()
     if shared:
-        _send(control, {"error": f"the policy host holds writable shared memory: {shared[0]}"})
+        conn.send_bytes(
+            _encode({"error": f"the policy host holds writable shared memory: {shared[0]}"})
+        )
         return
-    _send(control, {"ready": True})
+    conn.send_bytes(_encode({"ready": True}))
     while True:
-        request = _read_request(control)
+        request = conn.recv()
         if request is None or request[0] != "new":
             return
         _, fds, _, _ = socket.recv_fds(control, 1, 1)
@@ -356,7 +337,7 @@ def main(argv: list[str]) -> None:
                 os._exit(code)
         episode.close()
         exit_code, reason = _watch(pid, control, limits)
-        ending = _read_request(control)
+        ending = conn.recv()
         if ending is None:
             return
         _kill_leftovers()
@@ -366,7 +347,7 @@ def main(argv: list[str]) -> None:
         _fresh_places()
         sys.stdout.flush()
         sys.stderr.flush()
-        _send(control, reply)
+        conn.send_bytes(_encode(reply))
 
 
 if __name__ == "__main__":

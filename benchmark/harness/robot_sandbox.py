@@ -22,6 +22,11 @@ from benchmark.harness.sandbox import bwrap_command, closing_fds
 END_TIMEOUT_S = 10.0
 """Bound on a policy host's cleaning up after an episode (milliseconds when nothing is amiss)."""
 
+
+class LateAnswer(PolicyError):
+    """A sandbox that did not answer within its time limit (and was stopped)."""
+
+
 HARVEST_FRAME = 48 << 20
 """Largest answer the warm-up episode's host may send (its compiled caches, base64)."""
 
@@ -84,7 +89,7 @@ class RobotSandbox:
         late = exc.late
         self.kill()
         if late:
-            return PolicyError(robot, step, f"no answer within {limit:g} s{doing} (stopped)")
+            return LateAnswer(robot, step, f"no answer within {limit:g} s{doing} (stopped)")
         if exc.closed:
             said = _last_line(self.output.take())
             why = f"policy sandbox died{doing} (exit code {self.proc.poll()})"
