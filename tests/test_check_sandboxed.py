@@ -144,6 +144,43 @@ def test_trusted_runs_it_unsandboxed_and_kills_what_it_left(tmp_path: Path) -> N
     assert sleepers(mark) == []
 
 
+SEEDED_OR_NOTHING = '''\
+"""Fails a decision made while numba's cache lacks a kernel the sandbox was seeded with."""
+
+import os
+from pathlib import Path
+
+from benchmark.api.policy import Action
+
+
+class Policy:
+    def act(self, obs):
+        seed, cache = Path("/run/mre-numba"), Path(os.environ["NUMBA_CACHE_DIR"])
+        missing = {p.relative_to(seed) for p in seed.glob("*/*.nbi")} - {
+            p.relative_to(cache) for p in cache.glob("*/*.nbi")
+        }
+        if missing:
+            raise RuntimeError(f"{cache} lacks {len(missing)} kernel(s) seeded in {seed}")
+        return Action(move=0)
+
+
+def make_policy(ctx):
+    return Policy()
+'''
+
+
+@pytest.mark.slow
+@needs_sandbox
+def test_the_team_in_one_process_starts_from_the_seeded_kernels(tmp_path: Path) -> None:
+    # Without them it compiled every kernel again inside its first decision: on a loaded machine
+    # past the time limit, failing isolation for a deterministic baseline with its own kernels.
+    folder = write_submission(tmp_path / NAME, SEEDED_OR_NOTHING, manifest_text(name=NAME))
+    report = check_submission(folder)
+    assert any(sandbox.PACKAGE.glob("*/__pycache__/*.nbi"))  # the simulator's, compiled here
+    isolation = next(item for item in report.items if item.name == ISOLATION)
+    assert isolation.ok and "both sandboxed" in isolation.detail, isolation.detail
+
+
 def test_without_a_sandbox_the_default_refuses_and_names_trusted(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:

@@ -21,8 +21,15 @@ from typing import Any
 from benchmark.api.policy import Observation, PolicyError, RobotContext, describe
 from benchmark.harness import channel
 from benchmark.harness.isolation import SETUP_TIMEOUT_S, obs_fields
+from benchmark.harness.policy_host import seed_cache
 from benchmark.harness.sandbox import Limits
-from benchmark.harness.submission import MANIFEST_NAME, SubmissionError, load_factory
+from benchmark.harness.submission import (
+    MANIFEST_NAME,
+    SubmissionError,
+    digest_files,
+    load_factory,
+)
+from benchmark.harness.warm_up import has_own_kernels, warm_up_in_process
 from benchmark.sim.episode import (
     EpisodeResult,
     EpisodeSpec,
@@ -84,6 +91,7 @@ def child_main() -> None:
     code = 0
     try:
         job: Job = pickle.load(sys.stdin.buffer)
+        seed_cache()  # sandboxed, numba loads the seeded kernels instead of compiling them
         _become_subreaper()
         signal.signal(signal.SIGTERM, _on_sigterm)
         if job.limits is not None:
@@ -101,6 +109,8 @@ def child_main() -> None:
             _send(out, {"entry": f"{where}: importing it raised {describe(exc)}"})
             return
         _send(out, {"entry": None})
+        if has_own_kernels(job.folder, digest_files(job.folder)):
+            warm_up_in_process(factory, job.specs[0], SETUP_TIMEOUT_S)
         with DecisionTimer(job.decision_timeout) as timer:
             episodes = [run_episode(factory, spec, timer=timer) for spec in job.specs]
         _kill_descendants()

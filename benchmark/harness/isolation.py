@@ -33,6 +33,7 @@ from benchmark.harness.robot_sandbox import END_TIMEOUT_S, LateAnswer, RobotSand
 from benchmark.harness.sandbox import Limits, require_sandbox
 from benchmark.harness.sandbox_files import numba_seed, seed_caches, stage_submission
 from benchmark.harness.submission import digest_files
+from benchmark.harness.warm_up import has_own_kernels, warm_up_spec
 from benchmark.sim.episode import (
     EpisodeResult,
     EpisodeSpec,
@@ -41,13 +42,9 @@ from benchmark.sim.episode import (
     play,
     robot_contexts,
 )
-from benchmark.sim.maps import generate_cluttered
 
 SETUP_TIMEOUT_S = 120.0
 """Default bound on starting a sandbox and on building one robot's policy for an episode."""
-
-WARM_UP_STEPS = 12
-"""Length of the warm-up episode in which a submission's own numba kernels compile."""
 
 KERNEL_WORDS = ("planning", "frontier", "path_distances", "information_gain", "numba",
                 "benchmark.dme_drl", "benchmark.mappo")  # fmt: skip
@@ -142,7 +139,7 @@ class IsolatedRunner:
         self.sandboxes: list[RobotSandbox] = []
         self.outputs: dict[int, str] = {}
         self._stalled = 0
-        self._warm = "numba" in code
+        self._warm = has_own_kernels(self.folder, self.files)
         """Whether the submission has numba kernels of its own, compiled by a warm-up episode."""
 
     def __enter__(self) -> IsolatedRunner:
@@ -180,20 +177,12 @@ class IsolatedRunner:
                 self.sandboxes[i] = RobotSandbox(self, self._copy(i))
 
     def warm_up(self, spec: EpisodeSpec) -> int:
-        """Play robot 0 of a short episode on a map drawn here (the same size, rules and starts
-        as ``spec``, never a dataset's), its teammates standing still, with the setup timeout
-        per decision, and seed every later episode with the numba caches it compiled: the
-        submission's kernels compile once, in the sandbox, not in every episode. The number of
-        caches added; what else the episode did is dropped."""
-        rng = np.random.default_rng(20261223)
-        grid, _, _ = generate_cluttered(rng, spec.grid.shape, (0.2, 0.25), spec.starts,
-                                        fill_enclaves=True)  # fmt: skip
-        seed = np.random.SeedSequence(20261223)
-        rules = dataclasses.replace(spec.rules, t_max=min(spec.rules.t_max, WARM_UP_STEPS))
-        synthetic = dataclasses.replace(
-            spec, grid=grid, rules=rules, schedule_seed=seed, sight=None, schedule_digest=None,
-            policy_seeds=tuple(seed.spawn(len(spec.starts))), label="warm-up",
-        )  # fmt: skip
+        """Play robot 0 of the warm-up episode of ``spec`` (:mod:`benchmark.harness.warm_up`),
+        its teammates standing still, with the setup timeout per decision, and seed every later
+        episode with the numba caches it compiled: the submission's kernels compile once, in
+        the sandbox, not in every episode. The number of caches added; what else the episode
+        did is dropped."""
+        synthetic = warm_up_spec(spec)
         self._ready(spec.rules.n_robots)
         box = self.sandboxes[0]
         caches: dict[str, bytes] = {}

@@ -201,9 +201,10 @@ def _fresh_places() -> None:
                         entry.unlink()
 
 
-def _seed_cache() -> None:
+def seed_cache() -> None:
     """The compiled kernels the runner seeds, copied where numba writes (read at each episode's
-    start: the runner adds the submission's own after its warm-up episode)."""
+    start: the runner adds the submission's own after its warm-up episode). Outside a sandbox
+    there is no seed, and nothing is copied."""
     if Path(NUMBA_SEED).is_dir():
         shutil.copytree(NUMBA_SEED, NUMBA_CACHE, dirs_exist_ok=True)
 
@@ -302,7 +303,7 @@ def main(argv: list[str]) -> None:
     ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_DUMPABLE, 0, 0, 0, 0)
     guard = seccomp.Guard(os.getpid())
     _fresh_places()
-    _seed_cache()
+    seed_cache()
     if limits.pop("warm_kernels", True):
         _warm_up()
     if limits.pop("preload_torch", False):
@@ -323,7 +324,7 @@ def main(argv: list[str]) -> None:
             return
         episode = socket.socket(fileno=fds[0])
         with contextlib.suppress(OSError):
-            _seed_cache()
+            seed_cache()
         pid = os.fork()
         if pid == 0:
             code = 0
