@@ -44,7 +44,7 @@ def make_policy(ctx):
     return Stay()
 '''
 
-WITH_KERNELS = FIRST_CALL_SLOW.format(doc="Compiles its numba kernels at the first call.", pause=1.5)
+WITH_KERNELS = FIRST_CALL_SLOW.format(doc="Compiles numba kernels at its first call.", pause=1.5)
 WITHOUT = FIRST_CALL_SLOW.format(doc="Slow at its first call, for no stated reason.", pause=1.5)
 
 
