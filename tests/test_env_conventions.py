@@ -14,7 +14,7 @@ from pettingzoo.test import api_test, max_cycles_test, render_test, seed_test, s
 import benchmark.envs
 from benchmark.dataset import load_dataset
 from benchmark.envs import ExplorationEnv, mre_exploration_v1
-from benchmark.envs.exploration import FRESH_REPLICATES
+from benchmark.envs.draws import FRESH_REPLICATES
 from benchmark.sim.schedule import EpisodeKey
 
 DS = load_dataset("usar-v1")

@@ -30,6 +30,7 @@ from benchmark.dataset import Dataset, DatasetError, load_dataset
 from benchmark.envs.actions import to_action
 from benchmark.envs.arrays import FORMATS
 from benchmark.envs.directions import add_masks, team_targets, to_direction_action, with_mask
+from benchmark.envs.draws import draw_key
 from benchmark.envs.rewards import Reward, StepChange, make_reward
 from benchmark.envs.tally import DISTANCES, tally
 from benchmark.sim.episode import EpisodeSpec
@@ -37,10 +38,6 @@ from benchmark.sim.maps import UNKNOWN, explorable_mask
 from benchmark.sim.schedule import EpisodeKey
 from benchmark.sim.world import TeamObservation, World
 
-FRESH_REPLICATES = 1 << 30
-"""Training schedules use replicate numbers from here on, apart from the frozen ones."""
-
-OPTION_KEYS = ("map", "condition", "start", "replicate")
 ACTION_FORMATS = ("moves", "directions")
 _STAY = Action(0)
 
@@ -213,22 +210,7 @@ class ExplorationEnv(ParallelEnv):
             # default_rng(seed) is exactly the generator reset(seed) has always drawn from.
             self._np_random = np.random.default_rng(seed)
             self._np_random_seed = int(seed) if isinstance(seed, int | np.integer) else -1
-        rng = self.np_random
-        options = options or {}
-        unknown = sorted(set(options) - set(OPTION_KEYS))
-        if unknown:
-            warnings.warn(
-                f"reset options {unknown} are ignored (known: {OPTION_KEYS})", stacklevel=2
-            )
-        map_index = int(options.get("map", rng.integers(self.ds.split_size(self.split))))
-        if "condition" in options:
-            condition = self.ds.condition_index(options["condition"])
-        else:
-            condition = int(rng.choice(self.condition_indices))
-        corners = list(self.ds.manifest.start_corners)
-        start = corners.index(options["start"]) if "start" in options else int(rng.integers(4))
-        replicate = int(options.get("replicate", FRESH_REPLICATES + rng.integers(1 << 30)))
-        self.key = EpisodeKey(self.split, map_index, condition, start, replicate)
+        self.key = draw_key(self.np_random, self.ds, self.split, self.condition_indices, options)
         spec = self.spec = self.ds.episode(self.key, fresh=True)
         self._world = World(spec.grid, spec.starts, spec.rules, spec.schedule(), spec.sight)
         self._explorable = explorable_mask(spec.grid)
