@@ -353,24 +353,34 @@ class BatchedExplorationEnv:
         return tuple(tuple(sorted(ps)) for ps in partners)
 
     def _observations(self, slots: np.ndarray | None = None) -> Any:
+        """The observations of ``slots`` (default: all), stacked: an array [K, N, ...] for the
+        array formats, a dict of them for ``dict``; with ``directions``, the mask beside, as
+        the ParallelEnv adds it (:func:`benchmark.envs.directions.with_mask`)."""
         fmt = self.template._format
         rows = [fmt.encode(team) for team in self.team(slots)]
-        if self.action_format == "directions":
-            from benchmark.envs.directions import add_masks
+        if isinstance(rows[0][0], dict):
+            stacked: Any = {key: np.stack([[o[key] for o in row] for row in rows])
+                            for key in rows[0][0]}  # fmt: skip
+        else:
+            stacked = np.stack([np.stack(row) for row in rows])
+        if self.action_format != "directions":
+            return stacked
+        masks = self.action_masks() if slots is None else self.action_masks()[slots]
+        if isinstance(stacked, dict):
+            return {**stacked, "action_mask": masks}
+        return {"observation": stacked, "action_mask": masks}
 
-            masks = self.action_masks()
-            slots = np.arange(self.num_envs) if slots is None else slots
-            rows = [add_masks(row, masks[k]) for row, k in zip(rows, slots.tolist(), strict=True)]
-        return rows
+    def _replace_rows(self, observations: Any, rows: Any, slots: np.ndarray) -> None:
+        if isinstance(observations, dict):
+            for key, value in observations.items():
+                value[slots] = rows[key]
+        else:
+            observations[slots] = rows
 
     def action_masks(self) -> np.ndarray:
         """int8[K, N, 8]: 1 where a sector holds a frontier reachable on the robot's own map
         (``directions``)."""
         return (self._best != np.iinfo(np.int64).max).astype(np.int8)
-
-    def _replace_rows(self, observations: Any, rows: Any, slots: np.ndarray) -> None:
-        for slot, row in zip(slots.tolist(), rows, strict=True):
-            observations[slot] = row
 
     def _infos(self) -> dict[str, Any]:
         return {}
@@ -378,7 +388,12 @@ class BatchedExplorationEnv:
     def _finish(self, done: np.ndarray, observations: Any) -> FinalStep:
         trajectories = [self.trajectory(int(k)) for k in done]
         keys = [self.keys[int(k)] for k in done]
-        return FinalStep(done, [observations[int(k)] for k in done], trajectories, keys)  # type: ignore[arg-type]
+        rows = (
+            {key: value[done].copy() for key, value in observations.items()}
+            if isinstance(observations, dict)
+            else observations[done].copy()
+        )
+        return FinalStep(done, rows, trajectories, keys)  # type: ignore[arg-type]
 
     def trajectory(self, k: int) -> Trajectory:
         """Slot ``k``'s episode so far, as the world records it."""
