@@ -314,8 +314,10 @@ class BatchedExplorationEnv:
     def _rewards(self, before: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
         known_before, explorable_before, team_before = before
         change = StepChange(
-            known_before, self._own_known, explorable_before, self._own_explorable,
-            team_before, self._known, self.last_distance,
+            known_before=known_before, known=self._own_known,
+            explorable_before=explorable_before, explorable=self._own_explorable,
+            team_before=team_before, team=self._known, moved=self.last_distance,
+            cells=self._n_explorable,
         )  # fmt: skip
         return np.asarray(self.reward(change), dtype=np.float64).reshape(self.num_envs, -1)
 
@@ -382,8 +384,31 @@ class BatchedExplorationEnv:
         (``directions``)."""
         return (self._best != np.iinfo(np.int64).max).astype(np.int8)
 
-    def _infos(self) -> dict[str, Any]:
-        return {}
+    def state(self) -> np.ndarray:
+        """Each slot's centralised state, the ParallelEnv's ``state()`` stacked: [K, ...]."""
+        fmt = self.template._format
+        return np.stack([fmt.state(team) for team in self.team()])
+
+    def _infos(self) -> dict[str, np.ndarray]:
+        """The ParallelEnv's infos, each key an array [K, N, ...] (``exchanged_with``
+        bool[K, N, N], by robot id)."""
+        k, n = self.num_envs, self.n_robots
+        cells = self._n_explorable[:, None].astype(np.float64)
+        exchanged = self._rec_exchanged[np.arange(k), self._step].astype(np.int64)
+        partners = np.zeros((k, n, n), dtype=np.bool_)
+        for p, (i, j) in enumerate(self.rules.pairs):
+            on = (exchanged >> p) & 1 == 1
+            partners[:, i, j] |= on
+            partners[:, j, i] |= on
+        at = (np.arange(k), self._step)
+        return {
+            "own_coverage": self._own_explorable / cells,
+            "team_coverage": np.repeat(self._known[:, None] / cells, n, axis=1),
+            "exchanged_with": partners,
+            "collided": self._rec_collisions[at].copy(),
+            "action_failed": self._rec_act_failed[at].copy(),
+            "goal_unreachable": self._rec_unreachable[at].copy(),
+        }
 
     def _finish(self, done: np.ndarray, observations: Any) -> FinalStep:
         trajectories = [self.trajectory(int(k)) for k in done]

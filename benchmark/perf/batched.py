@@ -1,0 +1,70 @@
+"""The batched environment's speed (``mre-bench perf --env``): team-steps per second of
+:meth:`BatchedExplorationEnv.step` with K slots, every part of a step included (actions checked,
+the compiled step on every thread, rewards, observations, infos, resets of the slots that
+ended), beside the ParallelEnv's ``step()`` on the same machine in the same run.
+
+Random actions are drawn before the timed steps from one generator: uniform moves, or uniform
+directions (a masked one goes where the environment's rule sends it). Usar-v1 training draws;
+the numbers are medians of passes, after one pass that loads the compiled code.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+
+from benchmark.perf.simulator import Rate
+
+DATASET = "usar-v1"
+SEED = 20261223
+SLOTS = (64, 256)
+
+
+def batched_rate(
+    num_envs: int,
+    action_format: str = "moves",
+    observation_format: str = "flat",
+    steps: int = 300,
+    repeats: int = 3,
+) -> Rate:
+    """Team-steps per second of ``steps`` batched steps of ``num_envs`` slots; the median of
+    ``repeats`` passes."""
+    from benchmark.api.protocol import MOVES
+    from benchmark.api.sectors import N_DIRECTIONS
+    from benchmark.envs.batched import BatchedExplorationEnv
+
+    env = BatchedExplorationEnv(num_envs, DATASET, observation_format=observation_format,
+                                action_format=action_format)  # fmt: skip
+    size = N_DIRECTIONS if action_format == "directions" else len(MOVES)
+    rng = np.random.default_rng(SEED)
+    actions = rng.integers(0, size, size=(steps, num_envs, env.n_robots))
+    env.reset(seed=SEED)
+    _play(env, actions[: min(steps, 20)])  # loads the compiled code
+    times = []
+    for _ in range(repeats):
+        env.reset(seed=SEED)
+        times.append(_play(env, actions))
+    label = f"BatchedExplorationEnv.step, K={num_envs}, {observation_format} + {action_format}"
+    return Rate(label, num_envs, steps * num_envs, statistics.median(times))
+
+
+def _play(env: object, actions: np.ndarray) -> float:
+    step = env.step  # type: ignore[attr-defined]
+    start = time.perf_counter()
+    for row in actions:
+        step(row)
+    return time.perf_counter() - start
+
+
+def batched_rates(quick: bool = False) -> list[Rate]:
+    """The batched env with moves and directions at each of :data:`SLOTS` (the first only, one
+    short pass, with ``quick``)."""
+    slots = SLOTS[:1] if quick else SLOTS
+    steps, repeats = (60, 1) if quick else (300, 3)
+    return [
+        batched_rate(k, action_format, steps=steps, repeats=repeats)
+        for action_format in ("moves", "directions")
+        for k in slots
+    ]
