@@ -25,15 +25,16 @@ import numpy as np
 from benchmark.api.geometry import offsets, sight_table
 from benchmark.api.protocol import MOVES, corner_starts
 from benchmark.api.sectors import N_DIRECTIONS
-from benchmark.dataset import Dataset, DatasetError, load_dataset
+from benchmark.dataset import Dataset, DatasetError
 from benchmark.envs import batched_kernels as bk
 from benchmark.envs.draws import draw_key
+from benchmark.envs.episode_info import EPISODE_INFO_KEYS, NOT_ENDED, episode_info
 from benchmark.envs.rewards import Reward, StepChange, make_reward
 from benchmark.envs.tally import DISTANCES
+from benchmark.envs.team_batch import TeamBatch
 from benchmark.sim.maps import UNKNOWN, explorable_mask
 from benchmark.sim.schedule import EpisodeKey, make_schedule
 from benchmark.sim.trajectory import Trajectory
-from benchmark.sim.world import TeamObservation
 
 
 @dataclass
@@ -63,6 +64,7 @@ class BatchedExplorationEnv:
         max_cycles: int | None = None,
         observation_format: str = "dict",
         action_format: str = "moves",
+        image_layout: str = "chw",
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive number of episodes, got {num_envs!r}")
@@ -74,7 +76,9 @@ class BatchedExplorationEnv:
         self.template = ExplorationEnv(
             dataset, split, conditions, reward=reward, max_cycles=max_cycles,
             observation_format=observation_format, action_format=action_format,
+            image_layout=image_layout,
         )  # fmt: skip
+        self._format, self.image_layout = self.template._format, image_layout
         self.ds, self.split = self.template.ds, split
         self.num_envs = k = int(num_envs)
         self.reward = make_reward(reward) if reward is not None else self.template.reward
@@ -236,8 +240,8 @@ class BatchedExplorationEnv:
         rewards = self._rewards(before)
         complete = self._known >= self._n_explorable
         out_of_time = ~complete & (self._step >= min(self.max_cycles, self.rules.t_max))
-        observations, infos = self._observations(), self._infos()
         done = np.flatnonzero(complete | out_of_time)
+        observations, infos = self._observations(), self._infos(done)
         self.final = None
         if len(done):
             self.final = self._finish(done, observations)
@@ -321,56 +325,45 @@ class BatchedExplorationEnv:
         )  # fmt: skip
         return np.asarray(self.reward(change), dtype=np.float64).reshape(self.num_envs, -1)
 
-    def team(self, slots: np.ndarray | None = None) -> list[TeamObservation]:
-        """Each slot's observation of its team, as the ParallelEnv's world gives it."""
-        slots = np.arange(self.num_envs) if slots is None else slots
+    def team(self, slots: np.ndarray | None = None) -> TeamBatch:
+        """The teams of ``slots`` (default: all) as the encoders read them: what the
+        ParallelEnv's world observes, stacked, in fresh arrays."""
+        index = slice(None) if slots is None else slots
+        k = self.num_envs if slots is None else len(slots)
         n = self.n_robots
         h, w = self.shape
-        out = []
-        for k in slots.tolist():
-            mates = self._seen_pos[k].copy()
-            mates.reshape(n * n, 2)[:: n + 1] = self._pos[k]
-            at = self._seen_at[k].copy()
-            at.reshape(n * n)[:: n + 1] = self._step[k]
-            out.append(
-                TeamObservation(
-                    step=int(self._step[k]) + 1,
-                    local_maps=self._maps[k].reshape(n, h, w).copy(),
-                    positions=self._pos[k].copy(),
-                    teammate_positions=mates,
-                    teammate_seen_at=at,
-                    exchanged_with=self._partners(k),
-                    goal_unreachable=tuple(self._rec_unreachable[k, self._step[k]].tolist()),
-                )
-            )
-        return out
-
-    def _partners(self, k: int) -> tuple[tuple[int, ...], ...]:
-        exchanged = int(self._rec_exchanged[k, self._step[k]])
-        partners: list[list[int]] = [[] for _ in range(self.n_robots)]
-        for p, (i, j) in enumerate(self.rules.pairs):
-            if (exchanged >> p) & 1:
-                partners[i].append(j)
-                partners[j].append(i)
-        return tuple(tuple(sorted(ps)) for ps in partners)
+        step = self._step[index]
+        mates = self._seen_pos[index].copy()
+        own = np.arange(n)
+        mates[:, own, own] = self._pos[index]
+        at = self._seen_at[index].copy()
+        at[:, own, own] = step[:, None]
+        rows = np.arange(self.num_envs)[index]
+        return TeamBatch(
+            step=step + 1,
+            local_maps=self._maps[index].reshape(k, n, h, w).copy(),
+            positions=self._pos[index].copy(),
+            teammate_positions=mates,
+            teammate_seen_at=at,
+            goal_unreachable=self._rec_unreachable[rows, step].copy(),
+        )
 
     def _observations(self, slots: np.ndarray | None = None) -> Any:
         """The observations of ``slots`` (default: all), stacked: an array [K, N, ...] for the
         array formats, a dict of them for ``dict``; with ``directions``, the mask beside, as
         the ParallelEnv adds it (:func:`benchmark.envs.directions.with_mask`)."""
-        fmt = self.template._format
-        rows = [fmt.encode(team) for team in self.team(slots)]
-        if isinstance(rows[0][0], dict):
-            stacked: Any = {key: np.stack([[o[key] for o in row] for row in rows])
-                            for key in rows[0][0]}  # fmt: skip
-        else:
-            stacked = np.stack([np.stack(row) for row in rows])
+        stacked = self._format.encode(self.team(slots), self.image_layout)
         if self.action_format != "directions":
             return stacked
         masks = self.action_masks() if slots is None else self.action_masks()[slots]
         if isinstance(stacked, dict):
             return {**stacked, "action_mask": masks}
         return {"observation": stacked, "action_mask": masks}
+
+    def action_masks(self) -> np.ndarray:
+        """int8[K, N, 8]: 1 where a sector holds a frontier reachable on the robot's own map
+        (``directions``)."""
+        return (self._best != np.iinfo(np.int64).max).astype(np.int8)
 
     def _replace_rows(self, observations: Any, rows: Any, slots: np.ndarray) -> None:
         if isinstance(observations, dict):
@@ -379,19 +372,14 @@ class BatchedExplorationEnv:
         else:
             observations[slots] = rows
 
-    def action_masks(self) -> np.ndarray:
-        """int8[K, N, 8]: 1 where a sector holds a frontier reachable on the robot's own map
-        (``directions``)."""
-        return (self._best != np.iinfo(np.int64).max).astype(np.int8)
-
     def state(self) -> np.ndarray:
         """Each slot's centralised state, the ParallelEnv's ``state()`` stacked: [K, ...]."""
-        fmt = self.template._format
-        return np.stack([fmt.state(team) for team in self.team()])
+        return self._format.state(self.team(), self.image_layout)
 
-    def _infos(self) -> dict[str, np.ndarray]:
+    def _infos(self, ended: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """The ParallelEnv's infos, each key an array [K, N, ...] (``exchanged_with``
-        bool[K, N, N], by robot id)."""
+        bool[K, N, N], by robot id); the benchmark's metrics of the slots whose episode
+        ``ended`` in this step (-1 elsewhere, :mod:`benchmark.envs.episode_info`)."""
         k, n = self.num_envs, self.n_robots
         cells = self._n_explorable[:, None].astype(np.float64)
         exchanged = self._rec_exchanged[np.arange(k), self._step].astype(np.int64)
@@ -408,7 +396,16 @@ class BatchedExplorationEnv:
             "collided": self._rec_collisions[at].copy(),
             "action_failed": self._rec_act_failed[at].copy(),
             "goal_unreachable": self._rec_unreachable[at].copy(),
+            **self._episode_infos(ended),
         }
+
+    def _episode_infos(self, ended: np.ndarray | None) -> dict[str, np.ndarray]:
+        k, n = self.num_envs, self.n_robots
+        out = {key: np.full((k, n), NOT_ENDED) for key in EPISODE_INFO_KEYS}
+        for slot in [] if ended is None else ended.tolist():
+            for key, value in episode_info(self.trajectory(slot), self.rules).items():
+                out[key][slot] = value
+        return out
 
     def _finish(self, done: np.ndarray, observations: Any) -> FinalStep:
         trajectories = [self.trajectory(int(k)) for k in done]
