@@ -1,5 +1,6 @@
-"""What the environment reports besides observations and rewards (infos), that it observes the
-team once a step, and its speed line's inputs."""
+"""What the environment reports besides observations and rewards (infos: the step's events, and
+the benchmark's metrics at an episode's end), that it observes the team once a step, and its
+speed line's inputs."""
 
 from __future__ import annotations
 
@@ -8,15 +9,21 @@ from typing import Any
 import numpy as np
 import pytest
 
+from benchmark import PACKAGE_ROOT
 from benchmark.api.policy import Action
 from benchmark.dataset import load_dataset
 from benchmark.envs import ExplorationEnv
+from benchmark.envs.episode_info import EPISODE_INFO_KEYS
+from benchmark.harness.submission import load_submission
 from benchmark.perf.environment import env_rates
+from benchmark.sim.episode import InProcessTeam, play, robot_contexts
+from benchmark.sim.metrics import episode_metrics
+from benchmark.sim.schedule import EpisodeKey
 from benchmark.sim.world import World
 
 DS = load_dataset("usar-v1")
 KEYS = {"own_coverage", "team_coverage", "exchanged_with", "collided", "action_failed",
-        "goal_unreachable"}  # fmt: skip
+        "goal_unreachable", *EPISODE_INFO_KEYS}  # fmt: skip
 
 
 def test_infos_report_coverage_exchanges_collisions_failures_and_unreachable_goals() -> None:
@@ -59,6 +66,64 @@ def test_infos_report_coverage_exchanges_collisions_failures_and_unreachable_goa
             assert infos["robot_2"]["goal_unreachable"] and not infos["robot_0"]["goal_unreachable"]
         t += 1
     assert all(seen.values()), seen  # every kind of event was reported at least once
+
+
+def _nearest_frontier_in_env(env: ExplorationEnv, **reset: Any) -> list[dict[str, Any]]:
+    """Every step's infos of the bundled Nearest Frontier, one policy per robot, through ``env``."""
+    factory = load_submission(PACKAGE_ROOT / "baselines" / "nearest_frontier").factory
+    env.reset(**reset)
+    assert env.spec is not None
+    policies = [factory(ctx) for ctx in robot_contexts(env.spec)]
+    infos = []
+    while env.agents:
+        actions = {a: policies[i].act(env.observe_robot(i)) for i, a in enumerate(env.agents)}
+        infos.append(env.step(actions)[4])
+    return infos
+
+
+def test_the_step_that_ends_an_episode_carries_the_benchmarks_metrics_of_it() -> None:
+    """Nearest Frontier on a frozen test episode through the env: its last infos hold the metrics
+    of the same episode played by the benchmark's own loop; every earlier step holds -1."""
+    key = EpisodeKey("test", 3, 2, 1, 0)
+    spec = DS.episode(key)
+    world = World(spec.grid, spec.starts, spec.rules, spec.schedule(), spec.sight)
+    play(world, InProcessTeam(load_submission(PACKAGE_ROOT / "baselines" / "nearest_frontier")
+                              .factory, spec))  # fmt: skip
+    reference = episode_metrics(world.trajectory(), spec.rules)
+    assert reference.completed and reference.steps < spec.rules.t_max  # ends by termination
+
+    env = ExplorationEnv(DS, split="test")
+    condition = DS.conditions[key.condition].name
+    start = DS.manifest.start_corners[key.start]
+    infos = _nearest_frontier_in_env(
+        env, options={"map": 3, "condition": condition, "start": start, "replicate": 0}
+    )
+    assert len(infos) == reference.steps
+    expected = {
+        "episode_steps": reference.steps,
+        "episode_distance": reference.distance,
+        "episode_local_interactions": reference.local_interactions,
+        "episode_objective": reference.objective,
+        "episode_completed": 1.0,
+        "episode_coverage": 1.0,
+    }
+    for agent in env.possible_agents:
+        last = infos[-1][agent]
+        assert {k: last[k] for k in EPISODE_INFO_KEYS} == expected
+        assert all(type(last[k]) is float for k in EPISODE_INFO_KEYS)
+        assert all(i[agent][k] == -1.0 for i in infos[:-1] for k in EPISODE_INFO_KEYS)
+
+
+def test_a_truncated_episode_reports_its_steps_and_coverage_uncompleted() -> None:
+    env = ExplorationEnv(DS, max_cycles=12)
+    infos = _nearest_frontier_in_env(env, seed=7)
+    assert len(infos) == 12
+    last = infos[-1]["robot_1"]
+    assert last["episode_steps"] == 12.0 and last["episode_completed"] == 0.0
+    assert last["episode_coverage"] == last["team_coverage"] < 1.0
+    assert last["episode_distance"] > 0 and last["episode_objective"] > 0
+    _, infos_at_reset = env.reset(seed=7)
+    assert all(infos_at_reset["robot_0"][k] == -1.0 for k in EPISODE_INFO_KEYS)
 
 
 class _Counted:

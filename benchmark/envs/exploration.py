@@ -31,6 +31,7 @@ from benchmark.envs.actions import to_action
 from benchmark.envs.arrays import FORMATS
 from benchmark.envs.directions import add_masks, team_targets, to_direction_action, with_mask
 from benchmark.envs.draws import draw_key
+from benchmark.envs.episode_info import EMPTY_EPISODE_INFO, episode_info
 from benchmark.envs.rewards import Reward, StepChange, make_reward
 from benchmark.envs.tally import DISTANCES, tally
 from benchmark.sim.episode import EpisodeSpec
@@ -226,13 +227,13 @@ class ExplorationEnv(ParallelEnv):
         before = (self._known, self._own_explorable, world.coverage)
         world.play(chosen, [None] * len(chosen))
         self._observe()
-        rewards = self._rewards(before, self.last_distance.tolist())
+        rewards = self._rewards(before, self.last_distance)
         complete = world.coverage >= 1.0
         # t_max bounds an episode whatever max_cycles is set to (PettingZoo's tests set it).
         out_of_time = not complete and (world.done or world.step >= self.max_cycles)
         terminations = dict.fromkeys(self.agents, complete)
         truncations = dict.fromkeys(self.agents, out_of_time)
-        observations, infos = self._observations(), self._infos()
+        observations, infos = self._observations(), self._infos(ended=complete or out_of_time)
         if complete or out_of_time:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
@@ -322,18 +323,19 @@ class ExplorationEnv(ParallelEnv):
         ]
 
     def _rewards(
-        self, before: tuple[list[int], list[int], float], moved: list[float]
+        self, before: tuple[list[int], list[int], float], moved: np.ndarray
     ) -> dict[str, float]:
         """Each robot's reward for the step, from what its map and the team's knew ``before``
-        (cells, explorable cells, team coverage) and now."""
+        (cells, explorable cells, team coverage) and now: the reward's float64[N] as floats."""
         known_before, explorable_before, coverage_before = before
         world = self._require_world()
         cells = world.n_explorable
         change = StepChange(
             known_before, self._known, explorable_before, self._own_explorable,
-            round(coverage_before * cells), round(world.coverage * cells), moved,
+            round(coverage_before * cells), round(world.coverage * cells), moved, cells,
         )  # fmt: skip
-        return dict(zip(self.possible_agents, self.reward(change), strict=True))
+        values = np.asarray(self.reward(change), dtype=np.float64).tolist()
+        return dict(zip(self.possible_agents, values, strict=True))
 
     def _observations(self) -> dict[str, Any]:
         observations = self._format.encode(self._require_team())
@@ -341,12 +343,15 @@ class ExplorationEnv(ParallelEnv):
             observations = add_masks(observations, self._masks)
         return dict(zip(self.possible_agents, observations, strict=True))
 
-    def _infos(self) -> dict[str, dict[str, Any]]:
+    def _infos(self, ended: bool = False) -> dict[str, dict[str, Any]]:
         """Per agent: its own and the team's coverage, whom it exchanged maps with in the step
-        (bool[N] by robot id), whether its move was blocked or its action failed, and whether
-        its goal was unreachable. Fixed keys and shapes, so libraries can build specs from
-        them."""
+        (bool[N] by robot id), whether its move was blocked or its action failed, whether its
+        goal was unreachable, and the benchmark's metrics of the episode if the step ``ended``
+        it (-1 otherwise, :mod:`benchmark.envs.episode_info`). Fixed keys and shapes, so
+        libraries can build specs from them."""
         world, team = self._require_world(), self._require_team()
+        # A plain dict: unpacking one into each agent's is cheaper than unpacking a mappingproxy.
+        episode = episode_info(world.trajectory(), world.rules) if ended else {**EMPTY_EPISODE_INFO}
         collided, failed = world.step_faults()
         coverage, cells = world.coverage, world.n_explorable
         n = len(self.possible_agents)
@@ -362,6 +367,7 @@ class ExplorationEnv(ParallelEnv):
                 "collided": collided[i],
                 "action_failed": failed[i],
                 "goal_unreachable": team.goal_unreachable[i],
+                **episode,
             }
             for i, agent in enumerate(self.possible_agents)
         }

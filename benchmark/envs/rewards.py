@@ -1,19 +1,31 @@
 """The environment's rewards, by name: what each robot earns for a step (``docs/env.md``).
 
-``"thesis"`` is DME-DRL's: ``w_new * (cells its own map newly knows) - w_dist * (distance)``,
-with the thesis' 0.02 and 1. A move then has to reveal 50 cells to pay, which a 20x20 map's
-sensor never does, so standing still is the best policy under it (issue 14 measured it).
+Every reward is a function of a :class:`StepChange` whose arrays may carry leading batch
+dimensions (K episodes stepped together): per-robot fields are ``[..., N]``, the team's
+``[...]``, and a reward returns float64[..., N]. :class:`~benchmark.envs.exploration.ExplorationEnv`
+calls the very same functions on one episode's ``[N]`` arrays, so a batched env and it cannot
+drift apart.
 
-``"explore"`` (the default) counts what the benchmark scores, explorable cells, one for one:
-``(explorable cells its own map newly knows) - w_dist * (distance) - w_time``, with
-``w_dist = w_time = 0.1``. A cell moved costs a tenth of a cell learned, so any path that
-reveals a cell every ten cells moved pays, and of two paths that reveal as much the shorter
-wins; every step costs each robot a tenth of a cell, so finishing the map sooner pays (300
-steps cost 30 cells, under a tenth of a usar-v1 map's 400 explorable cells), and standing
-still is never free. ``"explore-team"`` gives every robot the team's share of the same:
-(explorable cells the team's union map newly knows - w_dist * the team's distance - N *
-w_time) / N, so a cell counts once however many robots learn it (no reward for learning from a
-teammate) and the robots' returns sum to the team's.
+``"score"`` (the default) is the benchmark's score, which ranks methods by steps to full
+coverage: every robot earns ``100 * (explorable cells the team's union map newly knows) /
+(explorable cells of the map) - 1`` a step, so an undiscounted return is (coverage gained, in
+percent) - (steps played). Coverage gained is the same for every complete episode of one map
+and start, so the return is minus the benchmark's steps plus a constant: the same team earns
+more the sooner it finishes, and an idle robot that starts working earns the team more. An
+episode cut at ``t_max`` earns less than any that completes (it gains under 100 % and plays the
+most steps), as the benchmark scores it at ``t_max``.
+
+``"explore"`` counts explorable cells one for one: ``(explorable cells its own map newly knows)
+- w_dist * (distance) - w_time``, with ``w_dist = w_time = 0.1``. ``"explore-team"`` gives every
+robot the team's share of the same: (explorable cells the team's union map newly knows - w_dist
+* the team's distance - N * w_time) / N. Neither pays for speed as measured (``docs/env.md``): a
+slower team exchanges maps more often and under ``explore`` learns its teammates' cells again,
+earning the steps' cost back, and under ``explore-team`` an idle robot costs the team about as
+much as its work earns.
+
+``"thesis"`` is DME-DRL's: ``w_new * (cells its own map newly knows) - w_dist * (distance)``,
+with the thesis' 0.02 and 1. Its trap: a move has to reveal 50 cells to pay, which a 20x20
+map's sensor never does, so standing still is the best policy under it (issue 14 measured it).
 """
 
 from __future__ import annotations
@@ -21,24 +33,31 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
-DEFAULT_REWARD = "explore"
+import numpy as np
+import numpy.typing as npt
+
+DEFAULT_REWARD = "score"
 
 
 @dataclass(slots=True)
 class StepChange:
-    """What changed in one step, by robot (lists, as the environment counts them)."""
+    """What changed in one step: robots' fields ``[..., N]`` (arrays, or one episode's lists),
+    the team's ``[...]`` (arrays, or one episode's numbers), with any leading batch dimensions
+    or none."""
 
-    known_before: list[int]
-    known: list[int]
+    known_before: npt.ArrayLike
+    known: npt.ArrayLike
     """Cells each robot's own map knows (obstacles and free, explorable or not)."""
-    explorable_before: list[int]
-    explorable: list[int]
+    explorable_before: npt.ArrayLike
+    explorable: npt.ArrayLike
     """Explorable cells each robot's own map knows."""
-    team_before: int
-    team: int
+    team_before: int | np.ndarray
+    team: int | np.ndarray
     """Explorable cells the team's union map knows (the benchmark's coverage, in cells)."""
-    moved: list[float]
+    moved: npt.ArrayLike
     """Distance each robot moved: 0, 1 (cardinal) or sqrt 2 (diagonal)."""
+    cells: int | np.ndarray
+    """Explorable cells of the map, by episode (the denominator of coverage)."""
 
 
 class Reward(Protocol):
@@ -47,14 +66,40 @@ class Reward(Protocol):
         """The reward's name in :data:`REWARDS` (and in the docs' table)."""
         ...
 
-    def __call__(self, change: StepChange) -> list[float]:
-        """Each robot's reward for the step."""
+    def __call__(self, change: StepChange) -> npt.ArrayLike:
+        """Each robot's reward for the step: float64[..., N] (a list, for one episode, is
+        taken too)."""
         ...
+
+
+def _by_robot(team: float | np.ndarray, moved: npt.ArrayLike) -> np.ndarray:
+    """The team's value ``[...]`` given to each of its robots: float64[..., N] (``moved``'s
+    shape)."""
+    out = np.empty(np.shape(moved), dtype=np.float64)
+    out[...] = np.asarray(team)[..., None]  # a copy of each value, bit for bit
+    return out
+
+
+@dataclass(frozen=True)
+class Score:
+    """Every robot: ``100 * (explorable cells the team's union map newly knows) / (explorable
+    cells of the map) - 1``, so a return is (coverage gained, in percent) - (steps played)."""
+
+    @property
+    def name(self) -> str:
+        return "score"
+
+    def __call__(self, change: StepChange) -> np.ndarray:
+        # Plain arithmetic: one episode's numbers stay Python's (a step's reward costs about a
+        # microsecond), a batch's arrays give the same doubles.
+        share = 100.0 * (change.team - change.team_before) / change.cells - 1.0
+        return _by_robot(share, change.moved)
 
 
 @dataclass(frozen=True)
 class Thesis:
-    """``w_new * (cells its own map newly knows) - w_dist * distance``, for each robot."""
+    """``w_new * (cells its own map newly knows) - w_dist * distance``, for each robot: the
+    thesis' reward, under which standing still pays best."""
 
     w_new: float = 0.02
     w_dist: float = 1.0
@@ -63,12 +108,9 @@ class Thesis:
     def name(self) -> str:
         return "thesis"
 
-    def __call__(self, change: StepChange) -> list[float]:
-        w_new, w_dist, known, before = self.w_new, self.w_dist, change.known, change.known_before
-        return [
-            float(w_new * (known[i] - before[i]) - w_dist * moved)
-            for i, moved in enumerate(change.moved)
-        ]
+    def __call__(self, change: StepChange) -> np.ndarray:
+        new = np.asarray(change.known) - np.asarray(change.known_before)
+        return self.w_new * new - self.w_dist * np.asarray(change.moved, dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -84,17 +126,19 @@ class Explore:
     def name(self) -> str:
         return "explore-team" if self.team else "explore"
 
-    def __call__(self, change: StepChange) -> list[float]:
-        w_dist, w_time, moved = self.w_dist, self.w_time, change.moved
+    def __call__(self, change: StepChange) -> np.ndarray:
+        w_dist, w_time = self.w_dist, self.w_time
+        moved = np.asarray(change.moved, dtype=np.float64)
         if self.team:
-            n = len(moved)
-            share = (change.team - change.team_before - w_dist * sum(moved) - n * w_time) / n
-            return [float(share)] * n
-        new, before = change.explorable, change.explorable_before
-        return [float(new[i] - before[i] - w_dist * d - w_time) for i, d in enumerate(moved)]
+            n = moved.shape[-1]
+            gained = change.team - change.team_before
+            share = (gained - w_dist * np.add.reduce(moved, axis=-1) - n * w_time) / n
+            return _by_robot(share, moved)
+        new = np.asarray(change.explorable) - np.asarray(change.explorable_before)
+        return new - w_dist * moved - w_time
 
 
-REWARDS: dict[str, Reward] = {r.name: r for r in (Explore(), Explore(team=True), Thesis())}
+REWARDS: dict[str, Reward] = {r.name: r for r in (Score(), Explore(), Explore(team=True), Thesis())}
 """The named rewards, the default first."""
 
 
