@@ -53,7 +53,7 @@ def test_each_reward_is_its_formula_on_a_hand_made_step() -> None:
     share = (6 - 0.1 * (1 + SQRT2) - 3 * 0.1) / 3
     assert REWARDS["explore-team"](CHANGE) == pytest.approx([share] * 3)
     assert Explore(w_dist=1.0, w_time=0.0)(CHANGE) == pytest.approx([4.0, 2 - SQRT2, 0.0])
-    assert sum(REWARDS["explore-team"](CHANGE)) == pytest.approx(6 - 0.1 * (1 + SQRT2) - 0.3)
+    assert np.sum(REWARDS["explore-team"](CHANGE)) == pytest.approx(6 - 0.1 * (1 + SQRT2) - 0.3)
 
 
 def _batch(rng: np.random.Generator, k: int, n: int) -> StepChange:

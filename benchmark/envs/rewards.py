@@ -9,19 +9,18 @@ drift apart.
 ``"score"`` (the default) is the benchmark's score, which ranks methods by steps to full
 coverage: every robot earns ``100 * (explorable cells the team's union map newly knows) /
 (explorable cells of the map) - 1`` a step, so an undiscounted return is (coverage gained, in
-percent) - (steps played). Coverage gained is the same for every complete episode of one map
-and start, so the return is minus the benchmark's steps plus a constant: the same team earns
-more the sooner it finishes, and an idle robot that starts working earns the team more. An
+percent) - (steps played). Coverage gained is the same for every complete play of one episode
+(100 % less what placement sees), so the return is minus the benchmark's steps plus a constant:
+the same team earns more the sooner it finishes, and so does an idle robot's working. An
 episode cut at ``t_max`` earns less than any that completes (it gains under 100 % and plays the
 most steps), as the benchmark scores it at ``t_max``.
 
 ``"explore"`` counts explorable cells one for one: ``(explorable cells its own map newly knows)
 - w_dist * (distance) - w_time``, with ``w_dist = w_time = 0.1``. ``"explore-team"`` gives every
 robot the team's share of the same: (explorable cells the team's union map newly knows - w_dist
-* the team's distance - N * w_time) / N. Neither pays for speed as measured (``docs/env.md``): a
-slower team exchanges maps more often and under ``explore`` learns its teammates' cells again,
-earning the steps' cost back, and under ``explore-team`` an idle robot costs the team about as
-much as its work earns.
+* the team's distance - N * w_time) / N. Neither pays for speed as measured (``docs/env.md``):
+under ``explore`` Nearest Frontier idling 30 % of its steps earns what the whole team earns, and
+under ``explore-team`` two working robots and one idle earn more than three working.
 
 ``"thesis"`` is DME-DRL's: ``w_new * (cells its own map newly knows) - w_dist * (distance)``,
 with the thesis' 0.02 and 1. Its trap: a move has to reveal 50 cells to pay, which a 20x20
