@@ -6,6 +6,7 @@ seeds are refused naming the slot, robot and value."""
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import numpy as np
@@ -36,15 +37,10 @@ def _assert_same(batched: Any, plain: Any, where: str) -> None:
     assert a.shape == b.shape and np.array_equal(a, b), where
 
 
-def _actions(rng: np.random.Generator, plain: list[dict[str, Any]], directions: bool) -> np.ndarray:
-    """Uniform moves, or uniform open directions (0 where none is open)."""
-    if not directions:
-        return rng.integers(0, 9, size=(K, 3))
-    rows = []
-    for obs in plain:
-        masks = [obs[a]["action_mask"] for a in sorted(obs)]
-        rows.append([rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in masks])
-    return np.array(rows)
+def _actions(rng: np.random.Generator, directions: bool) -> np.ndarray:
+    """Uniform moves, or uniform directions (masked ones too: they go to the nearest open
+    sector, in both envs)."""
+    return rng.integers(0, 8 if directions else 9, size=(K, 3))
 
 
 @pytest.mark.parametrize("action_format", ["moves", "directions"])
@@ -64,7 +60,7 @@ def test_slots_play_what_seeded_parallel_envs_play(fmt: str, action_format: str)
         for k in range(K):
             for i, agent in enumerate(agents):
                 _assert_same(_row(obs_b, k, i), obs_p[k][agent], f"step {t} slot {k} {agent}")
-        actions = _actions(rng, obs_p, action_format == "directions")
+        actions = _actions(rng, action_format == "directions")
         obs_b, rewards, terminated, truncated, info_b = batched.step(actions)
         for k, env in enumerate(plain):
             o, r, te, tr, info = env.step({a: int(actions[k, i]) for i, a in enumerate(agents)})
@@ -111,3 +107,20 @@ def test_bad_actions_name_the_slot_robot_and_value() -> None:
         env.step(np.full((2, 3), 0.5))
     with pytest.raises(ValueError, match=r"num_envs must be a positive"):
         BatchedExplorationEnv(0)
+    with pytest.raises(ValueError, match=r"observation_format 'pixels' is not one of"):
+        BatchedExplorationEnv(2, observation_format="pixels")
+
+
+def test_strict_refuses_a_masked_direction_naming_slot_robot_and_mask() -> None:
+    env = BatchedExplorationEnv(2, action_format="directions", strict=True)
+    env.reset(seed=3)
+    masks = env.action_masks()
+    slot, robot = (int(v) for v in np.argwhere((masks == 0).any(-1) & (masks == 1).any(-1))[0])
+    actions = masks.argmax(-1)  # open everywhere
+    actions[slot, robot] = int(np.flatnonzero(masks[slot, robot] == 0)[0])
+    allowed = np.flatnonzero(masks[slot, robot]).tolist()
+    with pytest.raises(
+        ValueError, match=rf"slot {slot}, robot {robot}: .* allows {re.escape(str(allowed))}"
+    ):
+        env.step(actions)
+    env.step(masks.argmax(-1))  # the open ones pass

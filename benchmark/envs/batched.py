@@ -22,19 +22,22 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.api.geometry import offsets, sight_table
+from benchmark.api.geometry import sight_table
 from benchmark.api.protocol import MOVES, corner_starts
 from benchmark.api.sectors import N_DIRECTIONS
 from benchmark.dataset import Dataset, DatasetError
-from benchmark.envs import batched_kernels as bk
+from benchmark.envs.actions import STAY, resolve_directions
 from benchmark.envs.draws import draw_key
 from benchmark.envs.episode_info import EPISODE_INFO_KEYS, NOT_ENDED, episode_info
-from benchmark.envs.rewards import Reward, StepChange, make_reward
-from benchmark.envs.tally import DISTANCES
+from benchmark.envs.rewards import Reward, StepChange
+from benchmark.envs.slots import Slots
 from benchmark.envs.team_batch import TeamBatch
-from benchmark.sim.maps import UNKNOWN, explorable_mask
+from benchmark.sim.maps import explorable_mask
 from benchmark.sim.schedule import EpisodeKey, make_schedule
 from benchmark.sim.trajectory import Trajectory
+
+_OPEN_NONE = np.iinfo(np.int64).max
+"""A sector's key where it holds no reachable frontier (the search's UNREACHABLE)."""
 
 
 @dataclass
@@ -48,6 +51,8 @@ class FinalStep:
     trajectories: list[Trajectory]
     """Their whole episodes, for metrics."""
     keys: list[EpisodeKey]
+    states: np.ndarray | None = None
+    """Their last centralised states, as :meth:`BatchedExplorationEnv.state` (rows of ``slots``)."""
 
 
 class BatchedExplorationEnv:
@@ -59,79 +64,35 @@ class BatchedExplorationEnv:
         dataset: str | Dataset = "usar-v1",
         split: str = "train",
         conditions: list[str] | None = None,
-        *,
-        reward: str | Reward | None = None,
-        max_cycles: int | None = None,
-        observation_format: str = "dict",
-        action_format: str = "moves",
-        image_layout: str = "chw",
+        **env_kwargs: Any,
     ) -> None:
+        """``env_kwargs`` are ExplorationEnv's keywords (reward, max_cycles, the formats,
+        ``strict``, ``info_action_mask``), but ``render_mode``: K episodes draw nothing."""
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive number of episodes, got {num_envs!r}")
-        from benchmark.envs.exploration import ACTION_FORMATS, ExplorationEnv
+        if env_kwargs.get("render_mode") is not None:
+            raise ValueError("the batched environment does not render; use ExplorationEnv")
+        from benchmark.envs.exploration import ExplorationEnv
 
-        if action_format not in ACTION_FORMATS:
-            raise ValueError(f"action_format {action_format!r} is not one of {ACTION_FORMATS}")
-        # One ParallelEnv, never stepped, holds the spaces and formats both envs share.
-        self.template = ExplorationEnv(
-            dataset, split, conditions, reward=reward, max_cycles=max_cycles,
-            observation_format=observation_format, action_format=action_format,
-            image_layout=image_layout,
-        )  # fmt: skip
-        self._format, self.image_layout = self.template._format, image_layout
-        self.ds, self.split = self.template.ds, split
+        # One ParallelEnv, never stepped, checks the keywords and holds the spaces, formats and
+        # reward both envs share.
+        self.template = t = ExplorationEnv(dataset, split, conditions, **env_kwargs)
+        self._format, self.image_layout = t._format, t.image_layout
+        self.ds, self.split, self.rules, self.shape = t.ds, split, t.ds.rules, t.shape
         self.num_envs = k = int(num_envs)
-        self.reward = make_reward(reward) if reward is not None else self.template.reward
-        self.observation_format, self.action_format = observation_format, action_format
-        self.condition_indices = self.template.condition_indices
-        self.max_cycles = self.template.max_cycles
-        self.possible_agents = list(self.template.possible_agents)
-        rules = self.rules = self.ds.rules
-        n, t1 = rules.n_robots, rules.t_max + 1
-        h, w = self.shape = self.template.shape
-        cells = h * w
-        offs = offsets(rules.sensor_range)
-        self._off_r = np.ascontiguousarray(offs[:, 0])
-        self._off_c = np.ascontiguousarray(offs[:, 1])
-        self._pairs = np.array(rules.pairs, dtype=np.int64).reshape(-1, 2)
+        self.reward: Reward = t.reward
+        self.observation_format, self.action_format = t.observation_format, t.action_format
+        self.strict, self.info_action_mask = t.strict, t.info_action_mask
+        self.condition_indices, self.max_cycles = t.condition_indices, t.max_cycles
+        self.possible_agents = list(t.possible_agents)
+        self.slots = Slots(k, self.rules, self.shape)
         self._maps_cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.rngs: list[np.random.Generator | None] = [None] * k
         self.keys: list[EpisodeKey | None] = [None] * k
-        # The state of every slot: the world's arrays, slot first.
-        self._truth = np.zeros((k, cells), dtype=np.int8)
-        self._sight = np.zeros((k, cells, len(offs)), dtype=np.bool_)
-        self._explorable = np.zeros((k, cells), dtype=np.bool_)
-        self._n_explorable = np.ones(k, dtype=np.int64)
-        self._pos = np.zeros((k, n, 2), dtype=np.int64)
-        self._maps = np.full((k, n, cells), UNKNOWN, dtype=np.int8)
-        self._team_known = np.zeros((k, cells), dtype=np.bool_)
-        self._radio_until = np.full((k, n), -1, dtype=np.int64)
-        self._seen_pos = np.full((k, n, n, 2), -1, dtype=np.int64)
-        self._seen_at = np.full((k, n, n), -1, dtype=np.int64)
-        self._act_fail = np.zeros((k, t1, n), dtype=np.bool_)
-        self._act_choice = np.zeros((k, t1, n), dtype=np.float64)
-        self._scan_fail = np.zeros((k, t1, n, len(offs)), dtype=np.bool_)
-        self._comm_fail = np.zeros((k, t1, len(self._pairs)), dtype=np.bool_)
-        self._step = np.zeros(k, dtype=np.int64)
-        self._known = np.zeros(k, dtype=np.int64)
-        self._rec_pos = np.zeros((k, t1, n, 2), dtype=np.int16)
-        self._rec_known = np.zeros((k, t1), dtype=np.int32)
-        self._rec_in_range = np.zeros((k, t1), dtype=np.uint32)
-        self._rec_exchanged = np.zeros((k, t1), dtype=np.uint32)
-        self._rec_failed = np.zeros((k, t1), dtype=np.uint32)
-        self._rec_collisions = np.zeros((k, t1, n), dtype=np.bool_)
-        self._rec_act_failed = np.zeros((k, t1, n), dtype=np.bool_)
-        self._rec_unreachable = np.zeros((k, t1, n), dtype=np.bool_)
-        # What each robot's map knows, for rewards and infos.
-        self._own_known = np.zeros((k, n), dtype=np.int64)
-        self._own_explorable = np.zeros((k, n), dtype=np.int64)
-        self.last_distance = np.zeros((k, n), dtype=np.float64)
-        self._best = np.zeros((k, n, N_DIRECTIONS), dtype=np.int64)
-        self._everywhere = np.ones(k, dtype=np.bool_)
+        self.direction_taken = np.full((k, self.n_robots), STAY, dtype=np.int64)
+        """The sector each robot's direction took in the last step (``directions``)."""
         self.final: FinalStep | None = None
         """The slots whose episode ended in the last :meth:`step`, else None."""
-
-    # ------------------------------------------------------------------------------ spaces
 
     @property
     def single_observation_space(self) -> Any:
@@ -145,6 +106,11 @@ class BatchedExplorationEnv:
     def n_robots(self) -> int:
         return len(self.possible_agents)
 
+    @property
+    def last_distance(self) -> np.ndarray:
+        """float64[K, N]: the distance each robot moved in the last step."""
+        return self.slots.moved
+
     # ------------------------------------------------------------------------------ episodes
 
     def reset(
@@ -153,15 +119,13 @@ class BatchedExplorationEnv:
         """Draw a new episode in every slot: slot k from ``default_rng(seed + k)`` (or
         ``seed[k]`` given K seeds), or, unseeded, from its generator so far (seeded from OS
         entropy on first use). ``options`` fix parts of the episode as in ExplorationEnv."""
-        k = self.num_envs
         if seed is not None:
-            seeds = self._slot_seeds(seed)
-            self.rngs = [np.random.default_rng(s) for s in seeds]
-        for slot in range(k):
+            self.rngs = [np.random.default_rng(s) for s in self._slot_seeds(seed)]
+        for slot in range(self.num_envs):
             self._reset_slot(slot, options)
         self.final = None
-        everywhere = self._everywhere
-        self._after_step(everywhere, placement=everywhere)
+        self.direction_taken[:] = STAY
+        self._count(self.slots.everywhere, self.slots.pos)
         return self._observations(), self._infos()
 
     def _slot_seeds(self, seed: int | Sequence[int]) -> list[int]:
@@ -186,60 +150,31 @@ class BatchedExplorationEnv:
         return tables
 
     def _reset_slot(self, k: int, options: dict[str, Any] | None = None) -> None:
+        """Slot ``k``'s next episode, drawn from its generator as ExplorationEnv.reset draws."""
         rng = self.rngs[k]
         if rng is None:
             rng = self.rngs[k] = np.random.default_rng()
         key = self.keys[k] = draw_key(rng, self.ds, self.split, self.condition_indices, options)
         truth, sight, explorable = self._map_tables(key.map_index)
-        h, w = self.shape
         schedule = make_schedule(
             key.schedule_seed(self.ds.seed), self.rules, self.ds.conditions[key.condition]
         )
-        corner = self.ds.manifest.start_corners[key.start]
-        self._truth[k], self._sight[k], self._explorable[k] = truth, sight, explorable
-        self._n_explorable[k] = int(explorable.sum())
-        self._pos[k] = corner_starts(h, w, corner)
-        self._maps[k] = UNKNOWN
-        self._team_known[k] = False
-        self._radio_until[k] = -1
-        self._seen_pos[k] = -1
-        self._seen_at[k] = -1
-        self._act_fail[k], self._act_choice[k] = schedule.act_fail, schedule.act_choice
-        self._scan_fail[k], self._comm_fail[k] = schedule.scan_fail, schedule.comm_fail
-        self._step[k] = 0
-        self._known[k] = 0
-        self._rec_collisions[k, 0] = False
-        self._rec_act_failed[k, 0] = False
-        self._rec_unreachable[k, 0] = False
-        bk.place(
-            k, h, w, self._truth, self._sight, self._off_r, self._off_c, self._explorable,
-            self._pos, self._maps, self._team_known, self._radio_until, self._seen_pos,
-            self._seen_at, self._scan_fail, self._comm_fail, self._pairs, self.rules.comm_range,
-            self.rules.radio_down_steps, self._known, self._rec_pos, self._rec_known,
-            self._rec_in_range, self._rec_exchanged, self._rec_failed,
-        )  # fmt: skip
+        starts = corner_starts(*self.shape, self.ds.manifest.start_corners[key.start])
+        self.slots.load(k, truth, sight, explorable, starts, schedule)
 
     def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict]:
         """Play one step in every slot: ``actions`` int[K, N] (moves 0..8, or directions 0..7).
         Returns observations, rewards float64[K, N], terminated bool[K], truncated bool[K] and
         infos; a slot that ended is reset at once (see :attr:`final`)."""
+        s = self.slots
         moves, goals = self._actions(actions)
-        before_positions = self._pos.copy()
-        before = (self._own_known.copy(), self._own_explorable.copy(), self._known.copy())
-        h, w = self.shape
-        bk.step_slots(
-            self._everywhere, moves, goals, h, w, self._truth, self._sight, self._off_r,
-            self._off_c, self._explorable, self._pos, self._maps, self._team_known,
-            self._radio_until, self._seen_pos, self._seen_at, self._act_fail, self._act_choice,
-            self._scan_fail, self._comm_fail, self._pairs, self.rules.comm_range,
-            self.rules.radio_down_steps, self._step, self._known, self._rec_pos,
-            self._rec_known, self._rec_in_range, self._rec_exchanged, self._rec_failed,
-            self._rec_collisions, self._rec_act_failed, self._rec_unreachable,
-        )  # fmt: skip
-        self._after_step(self._everywhere, before_positions=before_positions)
+        before_positions = s.pos.copy()
+        before = (s.own_known.copy(), s.own_explorable.copy(), s.known.copy())
+        s.play(moves, goals)
+        self._count(s.everywhere, before_positions)
         rewards = self._rewards(before)
-        complete = self._known >= self._n_explorable
-        out_of_time = ~complete & (self._step >= min(self.max_cycles, self.rules.t_max))
+        complete = s.known >= s.n_explorable
+        out_of_time = ~complete & (s.step >= min(self.max_cycles, self.rules.t_max))
         done = np.flatnonzero(complete | out_of_time)
         observations, infos = self._observations(), self._infos(done)
         self.final = None
@@ -249,104 +184,66 @@ class BatchedExplorationEnv:
                 self._reset_slot(slot)
             mask = np.zeros(self.num_envs, dtype=np.bool_)
             mask[done] = True
-            self._after_step(mask, placement=mask)
+            self._count(mask, s.pos)
             self._replace_rows(observations, self._observations(done), done)
         return observations, rewards, complete, out_of_time, infos
 
     # ------------------------------------------------------------------------------ helpers
 
+    def _count(self, mask: np.ndarray, before: np.ndarray) -> None:
+        self.slots.count(mask, before, self.action_format == "directions")
+
     def _actions(self, actions: Any) -> tuple[np.ndarray, np.ndarray]:
         """Moves and goals (flat cells, -1: none) int64[K, N] from the actions, checked."""
         k, n = self.num_envs, self.n_robots
         a = np.asarray(actions)
-        if a.shape != (k, n) or not (np.issubdtype(a.dtype, np.integer) or a.dtype == bool):
-            if a.shape == (k, n) and np.issubdtype(a.dtype, np.floating) and np.all(a == a // 1):
-                a = a.astype(np.int64)
-            else:
-                raise ValueError(
-                    f"actions must be integers of shape ({k}, {n}) (slot, robot), got "
-                    f"{a.dtype} of shape {a.shape}"
-                )
+        integral = np.issubdtype(a.dtype, np.integer) or (
+            np.issubdtype(a.dtype, np.floating) and bool(np.all(a == np.floor(a)))
+        )
+        if a.shape != (k, n) or not integral:
+            raise ValueError(
+                f"actions must be integers of shape ({k}, {n}) (slot, robot), got {a.dtype} of "
+                f"shape {a.shape}"
+            )
         a = a.astype(np.int64, copy=False)
-        size = N_DIRECTIONS if self.action_format == "directions" else len(MOVES)
+        directions = self.action_format == "directions"
+        size = N_DIRECTIONS if directions else len(MOVES)
         bad = np.argwhere((a < 0) | (a >= size))
         if len(bad):
             slot, robot = (int(v) for v in bad[0])
-            what = "direction" if size == N_DIRECTIONS else "move"
             raise ValueError(
-                f"slot {slot}, robot {robot}: {what} {int(a[slot, robot])} is not in 0..{size - 1}"
+                f"slot {slot}, robot {robot}: {'direction' if directions else 'move'} "
+                f"{int(a[slot, robot])} is not in 0..{size - 1}"
             )
-        goals = np.full((k, n), -1, dtype=np.int64)
-        if self.action_format == "moves":
-            return a, goals
-        best = self._best
-        cells = self.shape[0] * self.shape[1]
-        chosen = np.take_along_axis(best, a[..., None], axis=2)[..., 0]
-        masked = chosen == np.iinfo(np.int64).max
-        open_any = (best != np.iinfo(np.int64).max).any(axis=2)
-        refused = masked & open_any
-        if refused.any():
-            slot, robot = (int(v) for v in np.argwhere(refused)[0])
-            allowed = np.flatnonzero(best[slot, robot] != np.iinfo(np.int64).max).tolist()
+        if not directions:
+            return a, np.full((k, n), -1, dtype=np.int64)
+        masks = self.action_masks()
+        taken = self.direction_taken = resolve_directions(a, masks)
+        if self.strict and (redirected := (taken != a) & (taken != STAY)).any():
+            slot, robot = (int(v) for v in np.argwhere(redirected)[0])
             raise ValueError(
                 f"slot {slot}, robot {robot}: direction {int(a[slot, robot])} is masked (no "
-                f"frontier reachable on its own map in that sector); its action_mask allows "
-                f"{allowed}"
+                "frontier reachable on its own map in that sector); its action_mask allows "
+                f"{np.flatnonzero(masks[slot, robot]).tolist()}"
             )
-        goals = np.where(masked, -1, chosen % cells)
+        cells = self.shape[0] * self.shape[1]
+        best = np.take_along_axis(self.slots.best, np.maximum(taken, 0)[..., None], axis=2)
+        goals = np.where(taken == STAY, -1, best[..., 0] % cells)
         return np.zeros((k, n), dtype=np.int64), goals
-
-    def _after_step(
-        self,
-        slots: np.ndarray,
-        placement: np.ndarray | None = None,
-        before_positions: np.ndarray | None = None,
-    ) -> None:
-        """What each robot's map knows and how far it moved (0 at placement), and the sectors'
-        targets for ``directions``, in the ``slots`` mask."""
-        before = self._pos if before_positions is None else before_positions
-        bk.tally_slots(
-            slots, self._maps, self._explorable, before, self._pos, DISTANCES, self._own_known,
-            self._own_explorable, self.last_distance,
-        )  # fmt: skip
-        if self.action_format == "directions":
-            from benchmark.envs.directions import _sector_table
-
-            h, w = self.shape
-            bk.best_keys_slots(slots, self._maps, h, w, self._pos, _sector_table(h, w), self._best)
 
     def _rewards(self, before: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
         known_before, explorable_before, team_before = before
+        s = self.slots
         change = StepChange(
-            known_before=known_before, known=self._own_known,
-            explorable_before=explorable_before, explorable=self._own_explorable,
-            team_before=team_before, team=self._known, moved=self.last_distance,
-            cells=self._n_explorable,
+            known_before=known_before, known=s.own_known,
+            explorable_before=explorable_before, explorable=s.own_explorable,
+            team_before=team_before, team=s.known, moved=s.moved, cells=s.n_explorable,
         )  # fmt: skip
         return np.asarray(self.reward(change), dtype=np.float64).reshape(self.num_envs, -1)
 
     def team(self, slots: np.ndarray | None = None) -> TeamBatch:
-        """The teams of ``slots`` (default: all) as the encoders read them: what the
-        ParallelEnv's world observes, stacked, in fresh arrays."""
-        index = slice(None) if slots is None else slots
-        k = self.num_envs if slots is None else len(slots)
-        n = self.n_robots
-        h, w = self.shape
-        step = self._step[index]
-        mates = self._seen_pos[index].copy()
-        own = np.arange(n)
-        mates[:, own, own] = self._pos[index]
-        at = self._seen_at[index].copy()
-        at[:, own, own] = step[:, None]
-        rows = np.arange(self.num_envs)[index]
-        return TeamBatch(
-            step=step + 1,
-            local_maps=self._maps[index].reshape(k, n, h, w).copy(),
-            positions=self._pos[index].copy(),
-            teammate_positions=mates,
-            teammate_seen_at=at,
-            goal_unreachable=self._rec_unreachable[rows, step].copy(),
-        )
+        """The teams of ``slots`` (default: all) as the encoders read them."""
+        return self.slots.team(slots)
 
     def _observations(self, slots: np.ndarray | None = None) -> Any:
         """The observations of ``slots`` (default: all), stacked: an array [K, N, ...] for the
@@ -363,7 +260,7 @@ class BatchedExplorationEnv:
     def action_masks(self) -> np.ndarray:
         """int8[K, N, 8]: 1 where a sector holds a frontier reachable on the robot's own map
         (``directions``)."""
-        return (self._best != np.iinfo(np.int64).max).astype(np.int8)
+        return (self.slots.best != _OPEN_NONE).astype(np.int8)
 
     def _replace_rows(self, observations: Any, rows: Any, slots: np.ndarray) -> None:
         if isinstance(observations, dict):
@@ -380,24 +277,27 @@ class BatchedExplorationEnv:
         """The ParallelEnv's infos, each key an array [K, N, ...] (``exchanged_with``
         bool[K, N, N], by robot id); the benchmark's metrics of the slots whose episode
         ``ended`` in this step (-1 elsewhere, :mod:`benchmark.envs.episode_info`)."""
-        k, n = self.num_envs, self.n_robots
-        cells = self._n_explorable[:, None].astype(np.float64)
-        exchanged = self._rec_exchanged[np.arange(k), self._step].astype(np.int64)
-        partners = np.zeros((k, n, n), dtype=np.bool_)
-        for p, (i, j) in enumerate(self.rules.pairs):
-            on = (exchanged >> p) & 1 == 1
-            partners[:, i, j] |= on
-            partners[:, j, i] |= on
-        at = (np.arange(k), self._step)
+        s, n = self.slots, self.n_robots
+        cells = s.n_explorable[:, None].astype(np.float64)
         return {
-            "own_coverage": self._own_explorable / cells,
-            "team_coverage": np.repeat(self._known[:, None] / cells, n, axis=1),
-            "exchanged_with": partners,
-            "collided": self._rec_collisions[at].copy(),
-            "action_failed": self._rec_act_failed[at].copy(),
-            "goal_unreachable": self._rec_unreachable[at].copy(),
+            "own_coverage": s.own_explorable / cells,
+            "team_coverage": np.repeat(s.known[:, None] / cells, n, axis=1),
+            "exchanged_with": s.partners(),
+            "collided": s.now(s.rec_collisions).copy(),
+            "action_failed": s.now(s.rec_act_failed).copy(),
+            "goal_unreachable": s.now(s.rec_unreachable).copy(),
             **self._episode_infos(ended),
+            **self._direction_infos(),
         }
+
+    def _direction_infos(self) -> dict[str, np.ndarray]:
+        """``direction_taken`` (-1 at a reset), and with ``info_action_mask`` the mask."""
+        if self.action_format != "directions":
+            return {}
+        out = {"direction_taken": self.direction_taken.copy()}
+        if self.info_action_mask:
+            out["action_mask"] = self.action_masks()
+        return out
 
     def _episode_infos(self, ended: np.ndarray | None) -> dict[str, np.ndarray]:
         k, n = self.num_envs, self.n_robots
@@ -415,20 +315,9 @@ class BatchedExplorationEnv:
             if isinstance(observations, dict)
             else observations[done].copy()
         )
-        return FinalStep(done, rows, trajectories, keys)  # type: ignore[arg-type]
+        states = self._format.state(self.team(done), self.image_layout)
+        return FinalStep(done, rows, trajectories, keys, states)  # type: ignore[arg-type]
 
     def trajectory(self, k: int) -> Trajectory:
         """Slot ``k``'s episode so far, as the world records it."""
-        s = int(self._step[k]) + 1
-        return Trajectory(
-            positions=self._rec_pos[k, :s].copy(),
-            known=self._rec_known[k, :s].copy(),
-            n_explorable=int(self._n_explorable[k]),
-            in_range=self._rec_in_range[k, :s].copy(),
-            exchanged=self._rec_exchanged[k, :s].copy(),
-            attempt_failed=self._rec_failed[k, :s].copy(),
-            collisions=self._rec_collisions[k, :s].copy(),
-            act_failed=self._rec_act_failed[k, :s].copy(),
-            goal_unreachable=self._rec_unreachable[k, :s].copy(),
-            messages=np.zeros(s, dtype=np.int32),
-        )
+        return self.slots.trajectory(k)
