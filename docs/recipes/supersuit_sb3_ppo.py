@@ -1,6 +1,7 @@
-"""Parameter-sharing PPO on mre_exploration_v1 through SuperSuit's vector environments and
-Stable-Baselines3 (docs/env.md, "Recipes"): every robot of every copy of the environment is one
-row of a vector environment, so one policy learns from all of them.
+"""Parameter-sharing PPO on mre_exploration_v1 with Stable-Baselines3, on the batched
+environment's agents laid out as SuperSuit's vector environments lay them out (docs/env.md,
+"Recipes" and "Batched environment: vector env (SuperSuit/SB3)"): every robot of every episode
+stepped together is one row of a vector environment, so one policy learns from all of them.
 
     python docs/recipes/supersuit_sb3_ppo.py --iterations 5 --out out/supersuit_sb3_ppo
 
@@ -14,12 +15,12 @@ import argparse
 import json
 from pathlib import Path
 
-import supersuit as ss
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.utils import set_random_seed
 
-from benchmark.envs import mre_exploration_v1
+from benchmark.envs.batched import BatchedExplorationEnv
+from benchmark.envs.batched_sb3 import SB3VecEnv
+from benchmark.envs.batched_vector import AgentVectorEnv
 
 
 class IterationLog(BaseCallback):
@@ -52,21 +53,20 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--iterations", type=int, default=5)
     parser.add_argument("--steps-per-iteration", type=int, default=64, help="per robot and copy")
-    parser.add_argument("--copies", type=int, default=2, help="copies of the environment")
+    parser.add_argument("--copies", type=int, default=2, help="episodes stepped together")
     parser.add_argument("--max-cycles", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("out/supersuit_sb3_ppo"))
     args = parser.parse_args(argv)
-    env = mre_exploration_v1.parallel_env(observation_format="flat", max_cycles=args.max_cycles)
-    vec = ss.pettingzoo_env_to_vec_env_v1(env)
-    vec = ss.concat_vec_envs_v1(vec, args.copies, num_cpus=0, base_class="stable_baselines3")
-    # SuperSuit 3.11's SB3 wrapper has no seed(), which PPO(seed=...) calls, and its reset()
-    # passes no seed on: seed the copies below it (copy i with seed + i), the networks apart.
-    vec.venv.reset(seed=args.seed)
-    set_random_seed(args.seed)
+    # Row 3k + i is robot i of episode k; PPO(seed=s) seeds the networks and, at its first
+    # reset, episode k with s + k (each then draws its next episodes from its own generator).
+    batched = BatchedExplorationEnv(
+        args.copies, observation_format="flat", max_cycles=args.max_cycles
+    )
+    vec = SB3VecEnv(AgentVectorEnv(batched))
     model = PPO(
         "MlpPolicy", vec, n_steps=args.steps_per_iteration, batch_size=64, n_epochs=4,
-        learning_rate=3e-4, verbose=0, device="cpu",
+        learning_rate=3e-4, verbose=0, device="cpu", seed=args.seed,
         policy_kwargs={"net_arch": [64, 64]},
     )  # fmt: skip
     log = IterationLog()
