@@ -3,7 +3,10 @@ the versioned module, metadata, stable spaces, rendering and Gymnasium's seeding
 
 from __future__ import annotations
 
+import functools
+import itertools
 import warnings
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -14,7 +17,9 @@ from pettingzoo.test import api_test, max_cycles_test, render_test, seed_test, s
 import benchmark.envs
 from benchmark.dataset import load_dataset
 from benchmark.envs import ExplorationEnv, mre_exploration_v1
+from benchmark.envs.arrays import FORMATS
 from benchmark.envs.draws import FRESH_REPLICATES
+from benchmark.envs.exploration import ACTION_FORMATS
 from benchmark.sim.schedule import EpisodeKey
 
 DS = load_dataset("usar-v1")
@@ -22,6 +27,24 @@ DS = load_dataset("usar-v1")
 
 def _env(**kwargs: object) -> AECEnv:
     return mre_exploration_v1.env(dataset=DS, **kwargs)
+
+
+FORMAT_PAIRS = list(itertools.product(FORMATS, ACTION_FORMATS))
+"""Every observation format (new ones included as they are registered) with every action format:
+PettingZoo's tests run on each, unwrapped. Those that sample actions without a mask
+(``max_cycles_test``, ``state_test``) hand ``directions`` masked ones too."""
+
+pairs = pytest.mark.parametrize(("observation_format", "action_format"), FORMAT_PAIRS)
+
+
+def _formats(observation_format: str, action_format: str) -> SimpleNamespace:
+    """The module's two functions with these formats, as PettingZoo's tests take a module."""
+    kwargs = {"dataset": DS, "observation_format": observation_format,
+              "action_format": action_format}  # fmt: skip
+    return SimpleNamespace(
+        parallel_env=functools.partial(mre_exploration_v1.parallel_env, **kwargs),
+        env=functools.partial(mre_exploration_v1.env, **kwargs),
+    )
 
 
 def test_the_versioned_module_and_the_package_give_both_forms() -> None:
@@ -36,36 +59,43 @@ def test_the_versioned_module_and_the_package_give_both_forms() -> None:
     assert _env().metadata["name"] == "mre_exploration_v1"
 
 
-def test_pettingzoo_aec_api_test() -> None:
+@pairs
+def test_pettingzoo_aec_api_test(observation_format: str, action_format: str) -> None:
+    env = _formats(observation_format, action_format).env(max_cycles=40)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # api_test passes an option no environment knows
-        api_test(_env(), num_cycles=200)
+        api_test(env, num_cycles=60)
 
 
-def test_pettingzoo_aec_seed_test() -> None:
-    seed_test(_env, num_cycles=150)
+@pairs
+def test_pettingzoo_aec_seed_test(observation_format: str, action_format: str) -> None:
+    seed_test(functools.partial(_formats(observation_format, action_format).env), num_cycles=60)
 
 
-def test_pettingzoo_max_cycles_test() -> None:
+def test_pettingzoo_max_cycles_test_on_the_module() -> None:
     """PettingZoo's test calls ``mod.parallel_env(max_cycles=4)`` and ``mod.env(max_cycles=4)``
     on the module itself; the dataset keyword is left at its default, ``usar-v1``."""
     max_cycles_test(mre_exploration_v1)
 
 
-def test_pettingzoo_state_test() -> None:
-    state_test(_env(), mre_exploration_v1.parallel_env(dataset=DS))
+@pairs
+def test_pettingzoo_max_cycles_test(observation_format: str, action_format: str) -> None:
+    max_cycles_test(_formats(observation_format, action_format))
 
 
-def test_pettingzoo_render_test() -> None:
-    """render_test builds its first env with ``render_mode="human"`` only to read
-    ``metadata["render_modes"]``; there is no human mode (no window on a headless machine), so
-    that one call gets None, and every declared mode is then tested as PettingZoo does."""
+@pairs
+def test_pettingzoo_state_test(observation_format: str, action_format: str) -> None:
+    mod = _formats(observation_format, action_format)
+    state_test(mod.env(max_cycles=30), mod.parallel_env(), num_cycles=30)
 
-    def make(render_mode: str | None = None) -> AECEnv:
-        declared = mre_exploration_v1.metadata["render_modes"]
-        return _env(render_mode=render_mode if render_mode in declared else None)
 
-    render_test(make)
+@pairs
+def test_pettingzoo_render_test(observation_format: str, action_format: str) -> None:
+    """Unwrapped: render_test builds its first env with ``render_mode="human"`` only to read
+    ``metadata["render_modes"]`` (it warns and draws nothing), then tests every declared mode."""
+    mod = _formats(observation_format, action_format)
+    with pytest.warns(UserWarning, match="render_mode 'human' draws nothing here"):
+        render_test(functools.partial(mod.env, max_cycles=10))
 
 
 def test_render_draws_the_team_s_episode_so_far() -> None:
@@ -86,9 +116,11 @@ def test_render_draws_the_team_s_episode_so_far() -> None:
 
 def test_an_unknown_render_mode_or_max_cycles_is_refused_with_its_value() -> None:
     with pytest.raises(
-        ValueError, match=r"render_mode 'human' is not None or one of \['rgb_array'\]"
+        ValueError, match=r"render_mode 'ansi' is not None or one of \['rgb_array'\]"
     ):
-        ExplorationEnv(DS, render_mode="human")
+        ExplorationEnv(DS, render_mode="ansi")
+    with pytest.warns(UserWarning, match="render_mode 'human' draws nothing here: use 'rgb_array'"):
+        assert ExplorationEnv(DS, render_mode="human").render_mode is None
     with pytest.raises(ValueError, match="max_cycles must be a positive number of steps, got 0"):
         ExplorationEnv(DS, max_cycles=0)
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import functools
+import itertools
+
 import numpy as np
 import pytest
 
@@ -11,7 +14,8 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from benchmark.api.policy import Action, Observation, RobotContext
 from benchmark.dataset import load_dataset
-from benchmark.envs.exploration import ExplorationEnv
+from benchmark.envs.arrays import FORMATS
+from benchmark.envs.exploration import ACTION_FORMATS, ExplorationEnv
 from benchmark.sim.episode import InProcessTeam, play
 from benchmark.sim.schedule import EpisodeKey
 from benchmark.sim.world import World
@@ -19,12 +23,33 @@ from benchmark.sim.world import World
 DS = load_dataset("usar-v1")
 
 
+pairs = pytest.mark.parametrize(
+    ("observation_format", "action_format"), list(itertools.product(FORMATS, ACTION_FORMATS))
+)
+"""Every observation format (new ones as they are registered) with every action format."""
+
+
 def test_pettingzoo_parallel_api_test() -> None:
     parallel_api_test(ExplorationEnv(DS), num_cycles=400)
 
 
-def test_pettingzoo_parallel_seed_test() -> None:
-    parallel_seed_test(lambda: ExplorationEnv(DS), num_cycles=200)
+@pairs
+def test_pettingzoo_parallel_api_test_on_every_format(
+    observation_format: str, action_format: str
+) -> None:
+    env = ExplorationEnv(
+        DS, observation_format=observation_format, action_format=action_format, max_cycles=40
+    )
+    parallel_api_test(env, num_cycles=60)
+
+
+@pairs
+def test_pettingzoo_parallel_seed_test(observation_format: str, action_format: str) -> None:
+    """Unwrapped, on every format; with ``directions`` PettingZoo samples within the mask."""
+    make = functools.partial(
+        ExplorationEnv, DS, observation_format=observation_format, action_format=action_format
+    )
+    parallel_seed_test(make, num_cycles=60)
 
 
 def test_a_frozen_episode_in_the_env_is_the_benchmark_episode() -> None:

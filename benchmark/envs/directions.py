@@ -5,9 +5,14 @@ in the observation, as PettingZoo's masked environments put it.
 
 Each step is a fresh decision: the chosen sector's target becomes the robot's protocol goal,
 which the simulator routes one step towards, as it routes a policy's. A library that wants
-DME-DRL's "hold the target until reached" repeats the direction. When no sector holds a
-reachable frontier (the robot's map is explored, or it is walled in) the mask is all zeros and
-every direction stays, as DME-DRL waits; a masked direction otherwise is a ``ValueError``.
+DME-DRL's "hold the target until reached" repeats the direction. A masked direction goes to the
+nearest open sector (:func:`benchmark.envs.actions.resolve_directions`), as libraries that
+sample without the mask need (some of PettingZoo's own tests do), or with ``strict`` is a
+``ValueError``. When no sector holds a reachable frontier (the robot's map is explored, or it
+is walled in) the mask is all zeros and every direction stays, as DME-DRL waits.
+
+:func:`sector_cells` takes any leading batch shape (``[N, ...]`` one episode's team, ``[K, N,
+...]`` K episodes stepped together), so one code finds every environment's targets.
 """
 
 from __future__ import annotations
@@ -22,9 +27,7 @@ from numba import njit
 from benchmark.api import search
 from benchmark.api.policy import Action, Cell
 from benchmark.api.sectors import N_DIRECTIONS, sector_of
-from benchmark.envs.actions import move_index, to_action
-
-_STAY = Action(0)
+from benchmark.envs.actions import direction_actions, to_action
 
 
 def mask_space() -> spaces.Box:
@@ -50,6 +53,16 @@ def add_masks(observations: list[Any], masks: np.ndarray) -> list[dict[str, Any]
     return out
 
 
+def sector_cells(maps: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each robot's target per direction as a flat cell ``row * W + col`` (-1 where masked),
+    int64[..., 8], and the masks, int8[..., 8], for maps int8[..., H, W] and cells int[..., 2] of
+    any leading shape (``[N]`` a team, ``[K, N]`` K teams): :func:`team_targets` as arrays."""
+    best = _sector_keys(maps, positions)
+    reachable = best != search.UNREACHABLE
+    cells = np.where(reachable, best % (maps.shape[-2] * maps.shape[-1]), -1)
+    return cells, reachable.astype(np.int8)
+
+
 def team_targets(
     maps: np.ndarray, positions: np.ndarray
 ) -> tuple[list[list[Cell | None]], np.ndarray]:
@@ -63,17 +76,26 @@ def team_targets(
     (ties to the smaller (row, col)) as the least ``cost * H * W + cell`` over the compiled
     search's integer path costs (``sector_targets`` compares these divided by one constant, so
     the order is the same). ``tests/test_env_directions.py`` checks both agree."""
-    n, h, w = maps.shape
-    flat = np.ascontiguousarray(maps, dtype=np.int8).reshape(n, h * w)
-    sources = (positions[:, 0] * w + positions[:, 1]).astype(np.int64)
-    best = _best_keys(flat, h, w, sources, _sector_table(h, w))
+    best = _sector_keys(maps, positions)
+    h, w = maps.shape[-2:]
     masks = (best != search.UNREACHABLE).astype(np.int8)
-    cells = (best % (h * w)).tolist()
+    cells = (best % (h * w)).tolist()  # lists: a step reads a few targets, each a tuple
     targets: list[list[Cell | None]] = [
         [(cell // w, cell % w) if ok else None for cell, ok in zip(row, open_, strict=True)]
         for row, open_ in zip(cells, masks.tolist(), strict=True)
     ]
     return targets, masks
+
+
+def _sector_keys(maps: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """:func:`_best_keys` of maps int8[..., H, W] from cells int[..., 2], int64[..., 8]."""
+    lead, (h, w) = maps.shape[:-2], maps.shape[-2:]
+    if positions.shape != (*lead, 2):
+        raise ValueError(f"positions have shape {positions.shape}, not {(*lead, 2)} (the maps')")
+    flat = np.ascontiguousarray(maps, dtype=np.int8).reshape(-1, h * w)
+    cells = positions.reshape(-1, 2)
+    sources = (cells[:, 0] * w + cells[:, 1]).astype(np.int64)
+    return _best_keys(flat, h, w, sources, _sector_table(h, w)).reshape(*lead, N_DIRECTIONS)
 
 
 @njit(cache=True)
@@ -109,6 +131,19 @@ def _sector_table(h: int, w: int) -> np.ndarray:
     return table
 
 
+def add_direction_infos(
+    infos: dict[str, dict[str, Any]], taken: list[int], masks: np.ndarray | None = None
+) -> None:
+    """Adds to each agent's infos ``direction_taken``, the sector its direction took in the step
+    (-1: none, at reset, left out, a protocol Action, or no sector open), and with ``masks`` its
+    ``action_mask``, a fresh copy of its observation's (where AgileRL reads it)."""
+    for info, k in zip(infos.values(), taken, strict=True):
+        info["direction_taken"] = k
+    if masks is not None:
+        for info, mask in zip(infos.values(), masks.copy(), strict=True):
+            info["action_mask"] = mask
+
+
 def to_direction_action(
     agent: str,
     value: object,
@@ -116,19 +151,12 @@ def to_direction_action(
     shape: tuple[int, int],
     step: int,
     targets: list[Cell | None],
+    strict: bool = True,
 ) -> Action:
-    """``value`` (a direction, or a protocol Action checked as in ``moves``) as a protocol
-    action: a goal at its sector's target, a stay if every sector is masked."""
+    """One robot's :func:`~benchmark.envs.actions.direction_actions` (``targets`` its row of
+    :func:`team_targets`)."""
     if isinstance(value, Action):
         return to_action(agent, value, robot, shape, step)
-    k = move_index(agent, value, N_DIRECTIONS, "direction")
-    target = targets[k]
-    if target is not None:
-        return Action.to(target)
-    open_ = [d for d, t in enumerate(targets) if t is not None]
-    if not open_:
-        return _STAY
-    raise ValueError(
-        f"{agent}: direction {k} is masked (no frontier reachable on its own map in that "
-        f"sector); its action_mask allows {open_}"
-    )
+    mask = np.array([[t is not None for t in targets]], dtype=np.int8)
+    actions, _ = direction_actions([agent], {agent: value}, shape, step, [targets], mask, strict)
+    return actions[0]

@@ -27,9 +27,9 @@ from benchmark.api.policy import Action, Cell, Observation
 from benchmark.api.protocol import MOVES
 from benchmark.api.sectors import N_DIRECTIONS
 from benchmark.dataset import Dataset, DatasetError, load_dataset
-from benchmark.envs.actions import to_action
+from benchmark.envs.actions import direction_actions, to_action
 from benchmark.envs.arrays import FORMATS
-from benchmark.envs.directions import add_masks, team_targets, to_direction_action, with_mask
+from benchmark.envs.directions import add_direction_infos, add_masks, team_targets, with_mask
 from benchmark.envs.draws import draw_key
 from benchmark.envs.episode_info import EMPTY_EPISODE_INFO, episode_info
 from benchmark.envs.rewards import Reward, StepChange, make_reward
@@ -78,13 +78,17 @@ class ExplorationEnv(ParallelEnv):
         render_mode: str | None = None,
         observation_format: str = "dict",
         action_format: str = "moves",
+        strict: bool = False,
+        info_action_mask: bool = False,
     ) -> None:
         """``conditions`` (default: all of the dataset's) are drawn uniformly at each reset;
         ``reward`` is a name in :data:`~benchmark.envs.rewards.REWARDS` or a reward object;
         ``w_new``, ``w_dist`` weigh the thesis reward (0.02, 1), chosen if ``reward`` is not;
         ``max_cycles`` cuts an episode (truncation) after that many steps (default and at most
-        the rules' ``t_max``); ``render_mode`` is None or ``"rgb_array"``; the formats are
-        :meth:`_set_formats`'."""
+        the rules' ``t_max``); ``render_mode`` is None or ``"rgb_array"`` (``"human"`` warns
+        and is None); the formats are :meth:`_set_formats`'; ``strict`` refuses a masked
+        direction (:func:`~benchmark.envs.actions.direction_actions`); ``info_action_mask``
+        puts the ``directions`` mask in the infos too."""
         # Why this is long: it declares every attribute of the env, each with its docstring.
         self._set_formats(observation_format, action_format)
         self.ds = dataset if isinstance(dataset, Dataset) else load_dataset(dataset)
@@ -97,10 +101,21 @@ class ExplorationEnv(ParallelEnv):
             raise ValueError(f"max_cycles must be a positive number of steps, got {max_cycles!r}")
         self.max_cycles = rules.t_max if max_cycles is None else min(int(max_cycles), rules.t_max)
         """Steps after which an episode is truncated."""
+        if render_mode == "human":  # PettingZoo's render_test asks for it to read metadata
+            warnings.warn("render_mode 'human' draws nothing here: use 'rgb_array'", stacklevel=2)
+            render_mode = None
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             modes = self.metadata["render_modes"]
             raise ValueError(f"render_mode {render_mode!r} is not None or one of {modes}")
         self.render_mode = render_mode
+        self.strict = strict
+        """Whether a masked direction is a ``ValueError`` (else it goes to the nearest open one)."""
+        if info_action_mask and action_format != "directions":
+            raise ValueError(f"info_action_mask: action_format {action_format!r} has no mask")
+        self.info_action_mask = info_action_mask
+        """Whether the infos hold the action mask too (TorchRL 0.11 fails on one in both)."""
+        self._taken: tuple[int, list[int]] = (-1, [])
+        """The step of the last directions played and the sector each took (-1: none)."""
         self.possible_agents = [agent_name(i) for i in range(rules.n_robots)]
         self.agents: list[str] = []
         try:
@@ -307,14 +322,12 @@ class ExplorationEnv(ParallelEnv):
         if stray:
             raise ValueError(f"actions for unknown agents {stray} (agents: {self.possible_agents})")
         if self.action_format == "directions":
-            return [
-                to_direction_action(
-                    agent, actions[agent], robot, self._shape, step, self._targets[robot]
-                )
-                if agent in actions
-                else _STAY
-                for robot, agent in enumerate(self.possible_agents)
-            ]
+            agents, masks = self.possible_agents, self._masks
+            chosen, taken = direction_actions(
+                agents, actions, self._shape, step, self._targets, masks, self.strict
+            )
+            self._taken = (step, taken)
+            return chosen
         return [
             to_action(agent, actions[agent], robot, self._shape, step)
             if agent in actions
@@ -359,7 +372,7 @@ class ExplorationEnv(ParallelEnv):
         for i, mates in enumerate(team.exchanged_with):
             if mates:
                 partners[i, list(mates)] = True
-        return {
+        infos = {
             agent: {
                 "own_coverage": self._own_explorable[i] / cells,
                 "team_coverage": coverage,
@@ -371,3 +384,8 @@ class ExplorationEnv(ParallelEnv):
             }
             for i, agent in enumerate(self.possible_agents)
         }
+        if self.action_format == "directions":
+            step, taken = self._taken  # at reset none is played yet
+            taken = taken if step == world.step else [-1] * n
+            add_direction_infos(infos, taken, self._masks if self.info_action_mask else None)
+        return infos
