@@ -64,12 +64,27 @@ class BatchedExplorationEnv:
         dataset: str | Dataset = "usar-v1",
         split: str = "train",
         conditions: list[str] | None = None,
+        *,
+        threads: int = 1,
         **env_kwargs: Any,
     ) -> None:
         """``env_kwargs`` are ExplorationEnv's keywords (reward, max_cycles, the formats,
-        ``strict``, ``info_action_mask``), but ``render_mode``: K episodes draw nothing."""
+        ``strict``, ``info_action_mask``), but ``render_mode``: K episodes draw nothing.
+        ``threads`` > 1 steps the slots on that many of numba's threads: faster on idle cores,
+        far slower on busy ones (each step waits for its slowest thread; ``docs/env.md``)."""
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive number of episodes, got {num_envs!r}")
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"threads must be a positive number, got {threads!r}")
+        if threads > 1:
+            import numba
+
+            if threads > numba.config.NUMBA_NUM_THREADS:
+                raise ValueError(
+                    f"threads={threads}, but numba has {numba.config.NUMBA_NUM_THREADS} "
+                    "(NUMBA_NUM_THREADS, the machine's cores by default)"
+                )
+            numba.set_num_threads(threads)
         if env_kwargs.get("render_mode") is not None:
             raise ValueError("the batched environment does not render; use ExplorationEnv")
         from benchmark.envs.exploration import ExplorationEnv
@@ -85,7 +100,7 @@ class BatchedExplorationEnv:
         self.strict, self.info_action_mask = t.strict, t.info_action_mask
         self.condition_indices, self.max_cycles = t.condition_indices, t.max_cycles
         self.possible_agents = list(t.possible_agents)
-        self.slots = Slots(k, self.rules, self.shape)
+        self.slots = Slots(k, self.rules, self.shape, threads)
         self._maps_cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.rngs: list[np.random.Generator | None] = [None] * k
         self.keys: list[EpisodeKey | None] = [None] * k
@@ -125,7 +140,7 @@ class BatchedExplorationEnv:
             self._reset_slot(slot, options)
         self.final = None
         self.direction_taken[:] = STAY
-        self._count(self.slots.everywhere, self.slots.pos)
+        self._count(self.slots.everywhere)
         return self._observations(), self._infos()
 
     def _slot_seeds(self, seed: int | Sequence[int]) -> list[int]:
@@ -161,6 +176,7 @@ class BatchedExplorationEnv:
         )
         starts = corner_starts(*self.shape, self.ds.manifest.start_corners[key.start])
         self.slots.load(k, truth, sight, explorable, starts, schedule)
+        self.direction_taken[k] = STAY  # none played yet in the new episode (its reset infos)
 
     def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict]:
         """Play one step in every slot: ``actions`` int[K, N] (moves 0..8, or directions 0..7).
@@ -168,10 +184,8 @@ class BatchedExplorationEnv:
         infos; a slot that ended is reset at once (see :attr:`final`)."""
         s = self.slots
         moves, goals = self._actions(actions)
-        before_positions = s.pos.copy()
         before = (s.own_known.copy(), s.own_explorable.copy(), s.known.copy())
-        s.play(moves, goals)
-        self._count(s.everywhere, before_positions)
+        s.play(moves, goals, self.action_format == "directions")
         rewards = self._rewards(before)
         complete = s.known >= s.n_explorable
         out_of_time = ~complete & (s.step >= min(self.max_cycles, self.rules.t_max))
@@ -184,14 +198,14 @@ class BatchedExplorationEnv:
                 self._reset_slot(slot)
             mask = np.zeros(self.num_envs, dtype=np.bool_)
             mask[done] = True
-            self._count(mask, s.pos)
+            self._count(mask)
             self._replace_rows(observations, self._observations(done), done)
         return observations, rewards, complete, out_of_time, infos
 
     # ------------------------------------------------------------------------------ helpers
 
-    def _count(self, mask: np.ndarray, before: np.ndarray) -> None:
-        self.slots.count(mask, before, self.action_format == "directions")
+    def _count(self, mask: np.ndarray) -> None:
+        self.slots.count(mask, self.action_format == "directions")
 
     def _actions(self, actions: Any) -> tuple[np.ndarray, np.ndarray]:
         """Moves and goals (flat cells, -1: none) int64[K, N] from the actions, checked."""

@@ -55,88 +55,114 @@ def place(
     )  # fmt: skip
 
 
-@njit(cache=True, parallel=True)
-def step_slots(
-    active, moves, goals, h, w, truth, sight, off_r, off_c, explorable, pos, maps, team_known,
+@njit(cache=True)
+def _play_one(
+    k, moves, goals, h, w, truth, sight, off_r, off_c, explorable, pos, maps, team_known,
     radio_until, seen_pos, seen_at, act_fail, act_choice, scan_fail, comm_fail, pairs,
     comm_range, down_steps, step, known,
     rec_pos, rec_known, rec_in_range, rec_exchanged, rec_failed, rec_collisions,
     rec_act_failed, rec_unreachable,
 ):  # fmt: skip
-    """One step of every ``active`` slot: robot i of slot k moves ``moves[k, i]``, or towards
-    the flat cell ``goals[k, i]`` where that is not -1 (routed on its own map, as the
-    simulator routes a policy's goal). In place."""
+    """One step of slot ``k`` (:meth:`World.play`): robot i moves ``moves[k, i]``, or towards
+    the flat cell ``goals[k, i]`` where that is not -1, routed on its own map as the simulator
+    routes a policy's goal."""
     n = pos.shape[1]
-    for k in prange(active.shape[0]):
-        if not active[k]:
+    step[k] += 1
+    t = step[k]
+    chosen = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        goal = goals[k, i]
+        if goal < 0:
+            chosen[i] = moves[k, i]
+            rec_unreachable[k, t, i] = False
             continue
-        step[k] += 1
-        t = step[k]
-        chosen = np.empty(n, dtype=np.int64)
-        for i in range(n):
-            goal = goals[k, i]
-            if goal < 0:
-                chosen[i] = moves[k, i]
-                rec_unreachable[k, t, i] = False
-                continue
-            m = search.first_move(maps[k, i], h, w, pos[k, i, 0], pos[k, i, 1], goal // w, goal % w)
-            rec_unreachable[k, t, i] = m < 0
-            chosen[i] = max(m, 0)
-        kernels.apply_moves(
-            truth[k], h, w, pos[k], chosen, act_fail[k, t], act_choice[k, t],
-            rec_collisions[k, t], rec_act_failed[k, t],
-        )  # fmt: skip
-        _sense_and_talk(
-            k, t, h, w, truth, sight, off_r, off_c, explorable, pos, maps, team_known,
-            radio_until, seen_pos, seen_at, scan_fail, comm_fail, pairs, comm_range, down_steps,
-            known, rec_pos, rec_known, rec_in_range, rec_exchanged, rec_failed,
-        )  # fmt: skip
+        m = search.first_move(maps[k, i], h, w, pos[k, i, 0], pos[k, i, 1], goal // w, goal % w)
+        rec_unreachable[k, t, i] = m < 0
+        chosen[i] = max(m, 0)
+    kernels.apply_moves(
+        truth[k], h, w, pos[k], chosen, act_fail[k, t], act_choice[k, t],
+        rec_collisions[k, t], rec_act_failed[k, t],
+    )  # fmt: skip
+    _sense_and_talk(
+        k, t, h, w, truth, sight, off_r, off_c, explorable, pos, maps, team_known,
+        radio_until, seen_pos, seen_at, scan_fail, comm_fail, pairs, comm_range, down_steps,
+        known, rec_pos, rec_known, rec_in_range, rec_exchanged, rec_failed,
+    )  # fmt: skip
 
 
-@njit(cache=True, parallel=True)
-def tally_slots(active, maps, explorable, before, after, distances, own_known, own_explorable,
-                moved):  # fmt: skip
-    """Per active slot and robot: the cells its map knows, the explorable ones among them and
-    the distance from ``before`` to ``after`` (as :func:`benchmark.envs.tally.tally`)."""
+@njit(cache=True)
+def _count_one(k, maps, explorable, before, after, distances, own_known, own_explorable, moved,
+               directions, h, w, table, best):  # fmt: skip
+    """Slot ``k``'s robots: the cells each map knows, the explorable ones among them, the
+    distance from ``before`` to ``after`` (as :func:`benchmark.envs.tally.tally`), and with
+    ``directions`` the least ``cost * H * W + cell`` per sector over each robot's reachable
+    frontier cells (as :func:`benchmark.envs.directions.team_targets`)."""
     n, cells = maps.shape[1], maps.shape[2]
-    for k in prange(active.shape[0]):
-        if not active[k]:
+    for i in range(n):
+        a = 0
+        b = 0
+        for c in range(cells):
+            if maps[k, i, c] != UNKNOWN:
+                a += 1
+                if explorable[k, c]:
+                    b += 1
+        own_known[k, i] = a
+        own_explorable[k, i] = b
+        d = abs(after[k, i, 0] - before[k, i, 0]) + abs(after[k, i, 1] - before[k, i, 1])
+        moved[k, i] = distances[d]
+        if directions:
+            _best_one(k, i, maps, h, w, after, table, best)
+
+
+@njit(cache=True)
+def _best_one(k, i, maps, h, w, pos, table, best):
+    cells = h * w
+    for d in range(N_DIRECTIONS):
+        best[k, i, d] = search.UNREACHABLE
+    local = maps[k, i]
+    r0, c0 = pos[k, i, 0], pos[k, i, 1]
+    source = r0 * w + c0
+    cost = search.distance_field(local, h, w, source, -1)
+    for cell in range(cells):
+        if cell == source or cost[cell] == search.UNREACHABLE:
             continue
-        for i in range(n):
-            a = 0
-            b = 0
-            for c in range(cells):
-                if maps[k, i, c] != UNKNOWN:
-                    a += 1
-                    if explorable[k, c]:
-                        b += 1
-            own_known[k, i] = a
-            own_explorable[k, i] = b
-            d = abs(after[k, i, 0] - before[k, i, 0]) + abs(after[k, i, 1] - before[k, i, 1])
-            moved[k, i] = distances[d]
+        if not search.is_frontier(local, h, w, cell):
+            continue
+        d = table[cell // w - r0 + h - 1, cell % w - c0 + w - 1]
+        key = cost[cell] * cells + cell
+        if key < best[k, i, d]:
+            best[k, i, d] = key
+
+
+# The drivers: one loop over the active slots, serial or one slot per thread. Two functions,
+# not one compiled twice, so that numba's disk cache keeps both.
+
+
+@njit(cache=True)
+def play_serial(active, play_args, count_args):
+    for k in range(active.shape[0]):
+        if active[k]:
+            _play_one(k, *play_args)
+            _count_one(k, *count_args)
 
 
 @njit(cache=True, parallel=True)
-def best_keys_slots(active, maps, h, w, pos, table, best):
-    """Per active slot, robot and sector, the least ``cost * H * W + cell`` over the robot's
-    reachable frontier cells (as :func:`benchmark.envs.directions.team_targets`)."""
-    n, cells = maps.shape[1], h * w
+def play_parallel(active, play_args, count_args):
     for k in prange(active.shape[0]):
-        if not active[k]:
-            continue
-        for i in range(n):
-            for d in range(N_DIRECTIONS):
-                best[k, i, d] = search.UNREACHABLE
-            local = maps[k, i]
-            r0, c0 = pos[k, i, 0], pos[k, i, 1]
-            source = r0 * w + c0
-            cost = search.distance_field(local, h, w, source, -1)
-            for cell in range(cells):
-                if cell == source or cost[cell] == search.UNREACHABLE:
-                    continue
-                if not search.is_frontier(local, h, w, cell):
-                    continue
-                d = table[cell // w - r0 + h - 1, cell % w - c0 + w - 1]
-                key = cost[cell] * cells + cell
-                if key < best[k, i, d]:
-                    best[k, i, d] = key
+        if active[k]:
+            _play_one(k, *play_args)
+            _count_one(k, *count_args)
+
+
+@njit(cache=True)
+def count_serial(active, count_args):
+    for k in range(active.shape[0]):
+        if active[k]:
+            _count_one(k, *count_args)
+
+
+@njit(cache=True, parallel=True)
+def count_parallel(active, count_args):
+    for k in prange(active.shape[0]):
+        if active[k]:
+            _count_one(k, *count_args)

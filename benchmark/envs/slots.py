@@ -28,9 +28,10 @@ from benchmark.sim.trajectory import Trajectory
 class Slots:
     """K episodes' worlds on ``shape`` maps under ``rules``."""
 
-    def __init__(self, k: int, rules: Rules, shape: tuple[int, int]) -> None:
+    def __init__(self, k: int, rules: Rules, shape: tuple[int, int], threads: int = 1) -> None:
+        """``threads`` > 1 steps the slots on that many threads (numba's, process-wide)."""
         # Why this is long: it declares every array of the K worlds.
-        self.k, self.rules, self.shape = k, rules, shape
+        self.k, self.rules, self.shape, self.threads = k, rules, shape, threads
         n, t1, cells = rules.n_robots, rules.t_max + 1, shape[0] * shape[1]
         offs = offsets(rules.sensor_range)
         self.off_r = np.ascontiguousarray(offs[:, 0])
@@ -41,6 +42,8 @@ class Slots:
         self.explorable = np.zeros((k, cells), dtype=np.bool_)
         self.n_explorable = np.ones(k, dtype=np.int64)
         self.pos = np.zeros((k, n, 2), dtype=np.int64)
+        self.before = np.zeros((k, n, 2), dtype=np.int64)
+        """The positions before the step being played."""
         self.maps = np.full((k, n, cells), UNKNOWN, dtype=np.int8)
         self.team_known = np.zeros((k, cells), dtype=np.bool_)
         self.radio_until = np.full((k, n), -1, dtype=np.int64)
@@ -107,31 +110,36 @@ class Slots:
             self.rec_failed,
         )  # fmt: skip
 
-    def play(self, moves: np.ndarray, goals: np.ndarray) -> None:
+    def play(self, moves: np.ndarray, goals: np.ndarray, directions: bool) -> None:
         """One step of every slot: ``moves`` int64[K, N], or where ``goals`` (flat cells) is
-        not -1, one step towards it on the robot's own map."""
+        not -1, one step towards it on the robot's own map; then :meth:`count`."""
         h, w = self.shape
         r = self.rules
-        bk.step_slots(
-            self.everywhere, moves, goals, h, w, self.truth, self.sight, self.off_r,
-            self.off_c, self.explorable, self.pos, self.maps, self.team_known,
-            self.radio_until, self.seen_pos, self.seen_at, self.act_fail, self.act_choice,
-            self.scan_fail, self.comm_fail, self.pairs, r.comm_range, r.radio_down_steps,
-            self.step, self.known, self.rec_pos, self.rec_known, self.rec_in_range,
-            self.rec_exchanged, self.rec_failed, self.rec_collisions, self.rec_act_failed,
-            self.rec_unreachable,
+        self.before[:] = self.pos
+        play_args = (
+            moves, goals, h, w, self.truth, self.sight, self.off_r, self.off_c,
+            self.explorable, self.pos, self.maps, self.team_known, self.radio_until,
+            self.seen_pos, self.seen_at, self.act_fail, self.act_choice, self.scan_fail,
+            self.comm_fail, self.pairs, r.comm_range, r.radio_down_steps, self.step, self.known,
+            self.rec_pos, self.rec_known, self.rec_in_range, self.rec_exchanged,
+            self.rec_failed, self.rec_collisions, self.rec_act_failed, self.rec_unreachable,
         )  # fmt: skip
+        driver = bk.play_parallel if self.threads > 1 else bk.play_serial
+        driver(self.everywhere, play_args, self._count_args(directions))
 
-    def count(self, slots: np.ndarray, before: np.ndarray, directions: bool) -> None:
-        """In the ``slots`` mask: what each robot's map knows, how far it moved from
-        ``before`` (int64[K, N, 2]), and with ``directions`` the sectors' targets."""
-        bk.tally_slots(
-            slots, self.maps, self.explorable, before, self.pos, DISTANCES, self.own_known,
-            self.own_explorable, self.moved,
+    def count(self, slots: np.ndarray, directions: bool) -> None:
+        """In the ``slots`` mask, at placement: what each robot's map knows (nothing moved),
+        and with ``directions`` the sectors' targets."""
+        self.before[:] = self.pos
+        driver = bk.count_parallel if self.threads > 1 else bk.count_serial
+        driver(slots, self._count_args(directions))
+
+    def _count_args(self, directions: bool) -> tuple:
+        h, w = self.shape
+        return (
+            self.maps, self.explorable, self.before, self.pos, DISTANCES, self.own_known,
+            self.own_explorable, self.moved, directions, h, w, _sector_table(h, w), self.best,
         )  # fmt: skip
-        if directions:
-            h, w = self.shape
-            bk.best_keys_slots(slots, self.maps, h, w, self.pos, _sector_table(h, w), self.best)
 
     def team(self, slots: np.ndarray | None = None) -> TeamBatch:
         """The teams of ``slots`` (default: all) as the encoders read them: what a world's
