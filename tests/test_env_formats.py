@@ -1,6 +1,8 @@
-"""The environment's observation formats (dict, image, flat) and action formats (moves,
-directions): PettingZoo's API test on each, the same information as the dict format, the
-matching state, and directions routed to their sector's nearest frontier."""
+"""The environment's observation formats (dict, image, flat, egocentric, in each image layout)
+and action formats (moves, directions): PettingZoo's API test on each, the same information as
+the dict format, the matching state, the batch encoders the batched environment calls, and
+directions routed to their sector's nearest frontier. The egocentric format's planes are in
+tests/test_env_egocentric.py."""
 
 from __future__ import annotations
 
@@ -17,25 +19,29 @@ from benchmark.api.planning import frontier_mask
 from benchmark.api.policy import Action
 from benchmark.api.sectors import sector_of, sector_targets
 from benchmark.dataset import load_dataset
-from benchmark.envs.arrays import IMAGE_CHANNELS
+from benchmark.envs.arrays import FORMATS, IMAGE_CHANNELS
 from benchmark.envs.directions import to_direction_action
 from benchmark.envs.exploration import ExplorationEnv
+from benchmark.envs.team_batch import TeamBatch
 
 DS = load_dataset("usar-v1")
 N, H, W = 3, 20, 20
 C = len(IMAGE_CHANNELS)
+FORMAT_LAYOUTS = [(name, layout) for name, fmt in FORMATS.items() for layout in fmt.layouts]
+"""Every observation format in every image layout it takes."""
 
 
 @pytest.mark.parametrize(
-    ("observation_format", "action_format"),
-    list(itertools.product(("dict", "image", "flat"), ("moves", "directions"))),
+    ("observation_format", "image_layout", "action_format"),
+    [(*f, a) for f, a in itertools.product(FORMAT_LAYOUTS, ("moves", "directions"))],
 )
 def test_pettingzoo_parallel_api_test_passes_on_every_format(
-    observation_format: str, action_format: str
+    observation_format: str, image_layout: str, action_format: str
 ) -> None:
     env = ExplorationEnv(
-        DS, observation_format=observation_format, action_format=action_format, max_cycles=40
-    )
+        DS, observation_format=observation_format, action_format=action_format, max_cycles=40,
+        image_layout=image_layout,
+    )  # fmt: skip
     parallel_api_test(env, num_cycles=60)
     assert env.observation_space("robot_1") is env.observation_space("robot_1")
     assert env.observation_space("robot_0") is not env.observation_space("robot_1")
@@ -47,6 +53,15 @@ def test_unknown_format_names_are_refused_by_name() -> None:
         ExplorationEnv(DS, observation_format="rgb")
     with pytest.raises(ValueError, match="action_format 'sectors' is not one of"):
         ExplorationEnv(DS, action_format="sectors")
+    with pytest.raises(ValueError, match=r"image_layout 'nhwc' is not one of \['chw', 'hwc'\]"):
+        ExplorationEnv(DS, observation_format="image", image_layout="nhwc")
+    for fmt in ("dict", "flat"):
+        with pytest.raises(
+            ValueError,
+            match=f"image_layout 'hwc' does not apply to observation_format '{fmt}' "
+            r"\(it takes \['chw'\]\)",
+        ):
+            ExplorationEnv(DS, observation_format=fmt, image_layout="hwc")
 
 
 def _same_episode(steps: int, seed: int = 3) -> list[tuple]:
@@ -105,8 +120,81 @@ def test_a_caller_changing_an_observation_changes_no_state() -> None:
     np.testing.assert_array_equal(env.state(), before)
 
 
-def _directions_env(observation_format: str = "dict") -> ExplorationEnv:
-    return ExplorationEnv(DS, observation_format=observation_format, action_format="directions")
+def _played(seed: int, steps: int) -> dict[tuple[str, str], tuple[dict, np.ndarray]]:
+    """Each format and layout's last observations and state, the same episode and moves."""
+    out = {}
+    for fmt, layout in FORMAT_LAYOUTS:
+        env = ExplorationEnv(DS, observation_format=fmt, image_layout=layout)
+        obs, _ = env.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        for _ in range(steps):
+            obs, *_ = env.step(dict(zip(env.agents, rng.integers(0, 9, N).tolist(), strict=True)))
+        out[fmt, layout] = obs, env.state()
+    return out
+
+
+def test_hwc_is_the_chw_planes_channels_last_at_255() -> None:
+    """Observations and states, on real steps: hwc uint8 is chw times 255 (image exactly,
+    egocentric's fractions rounded), channels last, the state robot by robot on channels."""
+    played = _played(seed=4, steps=25)
+    for fmt in ("image", "egocentric"):
+        (chw, chw_state), (hwc, hwc_state) = played[fmt, "chw"], played[fmt, "hwc"]
+        assert hwc_state.dtype == np.uint8 and hwc_state.shape[-1] == chw_state.shape[0]
+        np.testing.assert_allclose(hwc_state, chw_state.transpose(1, 2, 0) * 255, atol=0.5)
+        for agent in chw:
+            assert hwc[agent].dtype == np.uint8
+            expected = chw[agent].transpose(1, 2, 0) * 255
+            if fmt == "image":
+                np.testing.assert_array_equal(hwc[agent], expected)
+            else:
+                np.testing.assert_allclose(hwc[agent], expected, atol=0.5 + 1e-4)
+            between = (hwc[agent] > 0) & (hwc[agent] < 255)
+            assert between.any() == (fmt == "egocentric")  # its row and col planes
+
+
+def _batch_of(dict_observations: list[dict]) -> TeamBatch:
+    """K teams' dict observations (all the encoders read, bar the step) as a batch."""
+    rows = [[obs[agent] for agent in sorted(obs)] for obs in dict_observations]
+    stack = lambda key: np.array([[robot[key] for robot in team] for team in rows])  # noqa: E731
+    return TeamBatch(
+        np.zeros(len(rows), dtype=np.int64), stack("local_map").astype(np.int8),
+        stack("position"), stack("teammate_positions"), stack("teammate_seen_at"),
+        stack("goal_unreachable").astype(bool),
+    )  # fmt: skip
+
+
+def test_batch_encoders_give_each_episode_what_its_parallel_env_gives() -> None:
+    """Four episodes at different steps, stacked as the batched env stacks them: every format's
+    batch encoder's row k (and its state's) is episode k's ParallelEnv observation exactly."""
+    episodes = [_played(seed, steps) for seed, steps in enumerate((5, 12, 19, 26))]
+    batch = _batch_of([played["dict", "chw"][0] for played in episodes])
+    assert len(np.unique(batch.positions.reshape(4, -1), axis=0)) == 4  # four different teams
+    for key in FORMAT_LAYOUTS:
+        fmt, layout = FORMATS[key[0]], key[1]
+        encoded, states = fmt.encode(batch, layout), fmt.state(batch, layout)
+        assert len(states) == 4
+        for k, played in enumerate(episodes):
+            observations, state = played[key]
+            np.testing.assert_array_equal(states[k], state, err_msg=str(key))
+            for i, agent in enumerate(sorted(observations)):
+                obs = observations[agent]
+                if isinstance(obs, dict):
+                    for name, value in obs.items():
+                        np.testing.assert_array_equal(encoded[name][k, i], value)
+                else:
+                    assert encoded[k, i].dtype == obs.dtype
+                    np.testing.assert_array_equal(encoded[k, i], obs, err_msg=str(key))
+    dicts = episodes[0]["dict", "chw"][0]
+    assert isinstance(dicts["robot_0"]["goal_unreachable"], int)
+    # The dict format hands out views of one array per key, as before it was batched.
+    base = dicts["robot_0"]["local_map"].base
+    assert base is not None and dicts["robot_2"]["local_map"].base is base
+
+
+def _directions_env(observation_format: str = "dict", strict: bool = False) -> ExplorationEnv:
+    return ExplorationEnv(
+        DS, observation_format=observation_format, action_format="directions", strict=strict
+    )
 
 
 def test_a_direction_goes_to_the_nearest_frontier_in_its_sector() -> None:
@@ -150,7 +238,7 @@ def test_masks_follow_pettingzoos_convention_in_every_observation_format() -> No
 
 
 def test_masked_and_out_of_range_directions_are_refused_by_agent_and_sector() -> None:
-    env = _directions_env()
+    env = _directions_env(strict=True)
     obs, _ = env.reset(seed=2)
     mask = obs["robot_1"]["action_mask"]
     assert mask.any() and not mask.all()  # at placement some sectors hold no frontier

@@ -1,14 +1,21 @@
-"""The ``image`` and ``flat`` observation formats, which libraries that take one float array per
+"""The ``image`` and ``flat`` observation formats, which libraries that take one array per
 agent (SuperSuit's transforms, MLP and CNN policies) accept as they are, and the registry of all
 formats the environment's ``observation_format`` names.
 
-``image`` is float32[C, H, W] with ``C = 5`` planes of 0 and 1, in :data:`IMAGE_CHANNELS`'
-order: the robot's free cells, obstacles and unknown cells, its own cell, and its teammates'
-last known cells (never-met teammates nowhere). ``flat`` is that image ravelled, then the dict
-format's numbers as they are: the position (row, col), every robot's last known cell (N x 2,
-(-1, -1) never met), the steps they were seen at (N, -1 never met) and ``goal_unreachable``
-(0 or 1), so it holds all the dict holds. States stack every robot's observation: image
-float32[N * C, H, W], robot by robot; flat float32[N * L], robot by robot.
+``image`` holds ``C = 5`` planes, in :data:`IMAGE_CHANNELS`' order: the robot's free cells,
+obstacles and unknown cells, its own cell, and its teammates' last known cells (never-met
+teammates nowhere). Its ``image_layout`` (:data:`IMAGE_LAYOUTS`) is ``"chw"``, float32[C, H, W]
+of 0 and 1, or ``"hwc"``, uint8[H, W, C] of 0 and 255: the image SB3's ``CnnPolicy`` takes
+(``is_image_space``: uint8, 0..255) and BenchMARL's CNN too (channels last). ``flat`` is the
+chw image ravelled, then the dict format's numbers as they are: the position (row, col), every
+robot's last known cell (N x 2, (-1, -1) never met), the steps they were seen at (N, -1 never
+met) and ``goal_unreachable`` (0 or 1), so it holds all the dict holds. States stack every
+robot's observation: image float32[N * C, H, W] (hwc: uint8[H, W, N * C]), robot by robot;
+flat float32[N * L], robot by robot.
+
+Every encoder takes a :class:`~benchmark.envs.team_batch.TeamBatch` of K episodes and returns
+[K, N, ...] (a state [K, ...]): the batched environment calls it on its stacked arrays, the
+``ParallelEnv`` with K = 1, so both give the same bytes.
 """
 
 from __future__ import annotations
@@ -19,10 +26,19 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 
-from benchmark.envs.observations import dict_observations, dict_space, state_array, state_space
-from benchmark.sim.maps import FREE, OBSTACLE, UNKNOWN
-from benchmark.sim.world import TeamObservation
+from benchmark.envs import egocentric
+from benchmark.envs.observations import (
+    dict_batch,
+    dict_per_robot,
+    dict_space,
+    state_array,
+    state_space,
+)
+from benchmark.envs.planes import IMAGE_LAYOUTS, planes_box, planes_out, stack_robots
+from benchmark.envs.team_batch import TeamBatch
+from benchmark.sim.maps import FREE, OBSTACLE
 
 IMAGE_CHANNELS = ("free", "obstacle", "unknown", "own_cell", "teammate_cells")
 """The image planes, in order."""
@@ -37,7 +53,8 @@ def scalar_bounds(shape: tuple[int, int], n_robots: int, t_max: int) -> tuple[np
 
 
 def image_space(shape: tuple[int, int], n_robots: int, t_max: int) -> spaces.Box:
-    return spaces.Box(0, 1, shape=(len(IMAGE_CHANNELS), *shape), dtype=np.float32)
+    """The chw image's space (``image_layout="chw"``)."""
+    return planes_box(len(IMAGE_CHANNELS), shape, "chw")
 
 
 def flat_space(shape: tuple[int, int], n_robots: int, t_max: int) -> spaces.Box:
@@ -48,77 +65,138 @@ def flat_space(shape: tuple[int, int], n_robots: int, t_max: int) -> spaces.Box:
     return spaces.Box(low, high, dtype=np.float32)
 
 
-def team_images(team: TeamObservation) -> np.ndarray:
-    """float32[N, C, H, W]: every robot's image, one fresh array."""
-    maps, positions = team.local_maps, team.positions
-    n, h, w = maps.shape
-    out = np.zeros((n, len(IMAGE_CHANNELS), h, w), dtype=np.float32)
-    out[:, 0] = maps == FREE
-    out[:, 1] = maps == OBSTACLE
-    out[:, 2] = maps == UNKNOWN
-    robots = np.arange(n)
-    out[robots, 3, positions[:, 0], positions[:, 1]] = 1
-    met = (team.teammate_seen_at >= 0) & ~np.eye(n, dtype=bool)
-    i, j = np.nonzero(met)
-    cells = team.teammate_positions[i, j]
-    out[i, 4, cells[:, 0], cells[:, 1]] = 1
+def batch_images(batch: TeamBatch, layout: str = "chw") -> np.ndarray:
+    """[K, N, C, H, W] (chw) or [K, N, H, W, C] (hwc): every robot's image, one fresh array."""
+    k, n, h, w = batch.local_maps.shape
+    out, planes, one = planes_out(k, n, len(IMAGE_CHANNELS), (h, w), layout)
+    _image_planes(batch, one, planes)
     return out
 
 
-def team_flats(team: TeamObservation) -> np.ndarray:
-    """float32[N, L]: every robot's flat observation, one fresh array."""
-    n = len(team.positions)
-    return np.concatenate(
-        [
-            team_images(team).reshape(n, -1),
-            team.positions,
-            team.teammate_positions.reshape(n, -1),
-            team.teammate_seen_at,
-            np.array(team.goal_unreachable, dtype=np.float32)[:, None],
-        ],
-        axis=1,
-        dtype=np.float32,
-    )
+def _image_planes(batch: TeamBatch, one: float, planes: np.ndarray) -> None:
+    _fill_image(
+        batch.local_maps, batch.positions, batch.teammate_positions, batch.teammate_seen_at,
+        one, planes,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _fill_image(maps, positions, mates, seen_at, one, planes):
+    """Writes every robot's image planes into ``planes`` ([K, N, C, H, W], zeroed, any
+    strides), ``one`` where a plane holds: one compiled pass (numpy's took 3 times longer on
+    one team)."""
+    k_count, n, h, w = maps.shape
+    for k in range(k_count):
+        for i in range(n):
+            local, image = maps[k, i], planes[k, i]
+            for r in range(h):
+                for c in range(w):
+                    v = local[r, c]
+                    image[0 if v == FREE else (1 if v == OBSTACLE else 2), r, c] = one
+            image[3, positions[k, i, 0], positions[k, i, 1]] = one
+            for j in range(n):
+                if j != i and seen_at[k, i, j] >= 0:
+                    image[4, mates[k, i, j, 0], mates[k, i, j, 1]] = one
+
+
+def batch_flats(batch: TeamBatch) -> np.ndarray:
+    """float32[K, N, L]: every robot's flat observation, one fresh array (the chw image
+    written in place, then the numbers)."""
+    k, n, h, w = batch.local_maps.shape
+    cells = len(IMAGE_CHANNELS) * h * w
+    out = np.zeros((k, n, cells + 3 * n + 3), dtype=np.float32)
+    _image_planes(batch, 1.0, out[:, :, :cells].reshape(k, n, -1, h, w))
+    out[:, :, cells : cells + 2] = batch.positions
+    out[:, :, cells + 2 : cells + 2 + 2 * n] = batch.teammate_positions.reshape(k, n, -1)
+    out[:, :, cells + 2 + 2 * n : -1] = batch.teammate_seen_at
+    out[:, :, -1] = batch.goal_unreachable
+    return out
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """What a format's spaces depend on: the environment's maps, team, horizon and layout."""
+
+    shape: tuple[int, int]
+    """The maps' height and width (a fixed-size format reads none of it)."""
+    n_robots: int
+    t_max: int
+    image_layout: str = "chw"
+    """One of :data:`IMAGE_LAYOUTS` (for ``image`` and ``egocentric``; the others take chw)."""
 
 
 @dataclass(frozen=True)
 class ObservationFormat:
-    """A format: its observation space, its encoder of a team's step (one observation per
-    robot), and its centralised state's space and encoder."""
+    """A format: its observation space (one robot's), its encoder of K teams' step ([K, N,
+    ...] arrays, or a dict of them), and its centralised state's space and encoder ([K, ...]).
+    Encoders take the batch and the image layout."""
 
-    space: Callable[[tuple[int, int], int, int], spaces.Space]
-    encode: Callable[[TeamObservation], list[Any]]
-    state_space: Callable[[tuple[int, int], int, int], spaces.Box]
-    state: Callable[[TeamObservation], np.ndarray]
+    space: Callable[[Sizes], spaces.Space]
+    encode: Callable[[TeamBatch, str], Any]
+    state_space: Callable[[Sizes], spaces.Box]
+    state: Callable[[TeamBatch, str], np.ndarray]
+    layouts: tuple[str, ...] = ("chw",)
+    """The image layouts it takes."""
 
 
-def _image_state_space(shape: tuple[int, int], n: int, t_max: int) -> spaces.Box:
-    return spaces.Box(0, 1, shape=(n * len(IMAGE_CHANNELS), *shape), dtype=np.float32)
+def _image_state_space(s: Sizes) -> spaces.Box:
+    return planes_box(s.n_robots * len(IMAGE_CHANNELS), s.shape, s.image_layout)
 
 
-def _flat_state_space(shape: tuple[int, int], n: int, t_max: int) -> spaces.Box:
-    one = flat_space(shape, n, t_max)
-    return spaces.Box(np.tile(one.low, n), np.tile(one.high, n), dtype=np.float32)
+def _flat_state_space(s: Sizes) -> spaces.Box:
+    one = flat_space(s.shape, s.n_robots, s.t_max)
+    return spaces.Box(np.tile(one.low, s.n_robots), np.tile(one.high, s.n_robots), dtype=np.float32)
 
 
 FORMATS: dict[str, ObservationFormat] = {
     "dict": ObservationFormat(
-        dict_space,
-        dict_observations,
-        lambda shape, n, t_max: state_space(shape, n),
-        lambda team: state_array(team.local_maps, team.positions),
+        lambda s: dict_space(s.shape, s.n_robots, s.t_max),
+        lambda batch, layout: dict_batch(batch),
+        lambda s: state_space(s.shape, s.n_robots),
+        lambda batch, layout: state_array(batch.local_maps, batch.positions),
     ),
     "image": ObservationFormat(
-        image_space,
-        lambda team: list(team_images(team)),
+        lambda s: planes_box(len(IMAGE_CHANNELS), s.shape, s.image_layout),
+        batch_images,
         _image_state_space,
-        lambda team: team_images(team).reshape(-1, *team.local_maps.shape[1:]),
+        lambda batch, layout: stack_robots(batch_images(batch, layout), layout),
+        IMAGE_LAYOUTS,
     ),
     "flat": ObservationFormat(
-        flat_space,
-        lambda team: list(team_flats(team)),
+        lambda s: flat_space(s.shape, s.n_robots, s.t_max),
+        lambda batch, layout: batch_flats(batch),
         _flat_state_space,
-        lambda team: team_flats(team).reshape(-1),
+        lambda batch, layout: batch_flats(batch).reshape(len(batch.step), -1),
+    ),
+    "egocentric": ObservationFormat(
+        lambda s: egocentric.space(s.image_layout),
+        egocentric.encode,
+        lambda s: egocentric.state_space(s.n_robots, s.image_layout),
+        lambda batch, layout: stack_robots(egocentric.encode(batch, layout), layout),
+        IMAGE_LAYOUTS,
     ),
 }
 """Observation formats by the name ``observation_format`` takes."""
+
+
+def check_format(observation_format: str, image_layout: str) -> ObservationFormat:
+    """The format ``observation_format`` names, if it takes ``image_layout``."""
+    if observation_format not in FORMATS:
+        raise ValueError(f"observation_format {observation_format!r} is not one of {list(FORMATS)}")
+    fmt = FORMATS[observation_format]
+    if image_layout not in IMAGE_LAYOUTS:
+        raise ValueError(f"image_layout {image_layout!r} is not one of {list(IMAGE_LAYOUTS)}")
+    if image_layout not in fmt.layouts:
+        raise ValueError(
+            f"image_layout {image_layout!r} does not apply to observation_format "
+            f"{observation_format!r} (it takes {list(fmt.layouts)})"
+        )
+    return fmt
+
+
+def per_robot(encoded: Any) -> list[Any]:
+    """One team's (K = 1) encoded observations as one per robot: rows of the [1, N, ...]
+    array (views of one fresh array), or a dict per robot."""
+    if isinstance(encoded, dict):
+        return dict_per_robot(encoded)
+    return list(encoded[0])

@@ -7,8 +7,12 @@ a :class:`~benchmarl.environments.TaskClass` that builds the environment (throug
     task = ExplorationTask.EXPLORATION.get_task(config={"observation_format": "flat"})
 
 The config is :class:`~benchmark.envs.exploration.ExplorationEnv`'s keywords (``dataset`` an id).
-This module needs the ``marl`` extra (BenchMARL, TorchRL); nothing else in the package imports
-it, so the environment itself never needs them. ``docs/env.md`` ("Recipes") trains MAPPO on it.
+BenchMARL's models take every observation leaf as [agents, features] (its MLP) or [agents, X, Y,
+C] (its CNN, which casts to float and never scales), so the task hands them over through TorchRL
+transforms (:meth:`ExplorationTaskClass.get_env_transforms`): ``dict`` leaves and state
+flattened to float vectors, hwc planes (uint8, 0 to 255) as float 0 to 1. This module needs
+the ``marl`` extra (BenchMARL, TorchRL); nothing else in the package imports it, so the
+environment itself never needs them. ``docs/env.md`` ("Recipes") trains MAPPO on it.
 """
 
 from __future__ import annotations
@@ -17,9 +21,17 @@ import copy
 from collections.abc import Callable
 from typing import Any
 
+import torch
 from benchmarl.environments import Task, TaskClass
+from tensordict.utils import NestedKey
 from torchrl.data import Composite
 from torchrl.envs import EnvBase, PettingZooWrapper
+from torchrl.envs.transforms import (
+    DTypeCastTransform,
+    FlattenObservation,
+    ObservationNorm,
+    Transform,
+)
 
 from benchmark.envs.mre_exploration_v1 import parallel_env
 
@@ -39,6 +51,39 @@ def _only(env: EnvBase, key: str) -> Composite:
     if "state" in spec:
         del spec["state"]
     return spec
+
+
+def _model_inputs(env: EnvBase) -> dict[NestedKey, int]:
+    """Each observation leaf and the state, with the dimensions before its features (1, the
+    agents, for a group's leaves; 0 for the state), the action mask and infos left out."""
+    inputs: dict[NestedKey, int] = {"state": 0} if "state" in env.observation_spec else {}
+    for group in env.group_map:
+        leaves = env.observation_spec[group, "observation"]
+        if not isinstance(leaves, Composite):  # one array, not a Dict
+            inputs[(group, "observation")] = 1
+            continue
+        for key in leaves.keys(True, True):
+            inputs[(group, "observation", *((key,) if isinstance(key, str) else key))] = 1
+    return inputs
+
+
+def model_transforms(env: EnvBase, observation_format: str) -> list[Transform]:
+    """What BenchMARL's models need of ``env`` (a ``PettingZooWrapper`` of the environment):
+    in ``dict``, every leaf flattened to one feature dimension and cast to float32 (its MLP
+    refuses a leaf of another rank, ``local_map`` [3, H, W] among them, and multiplies no
+    integers); uint8 planes (the hwc layout) cast to float32 and scaled to 0 .. 1."""
+    spec, out = env.observation_spec, []
+    for key, batch_dims in _model_inputs(env).items():
+        leaf = spec[key]
+        if observation_format == "dict":
+            if len(leaf.shape) - batch_dims > 1:
+                out.append(FlattenObservation(batch_dims - len(leaf.shape), -1, in_keys=[key]))
+            if leaf.dtype != torch.float32:
+                out.append(DTypeCastTransform(leaf.dtype, torch.float32, in_keys=[key]))
+        elif leaf.dtype == torch.uint8:
+            out.append(DTypeCastTransform(torch.uint8, torch.float32, in_keys=[key]))
+            out.append(ObservationNorm(loc=0.0, scale=1 / 255, in_keys=[key]))
+    return out
 
 
 class ExplorationTaskClass(TaskClass):
@@ -67,6 +112,10 @@ class ExplorationTaskClass(TaskClass):
 
     def supports_discrete_actions(self) -> bool:
         return True
+
+    def get_env_transforms(self, env: EnvBase) -> list[Transform]:
+        """:func:`model_transforms`, which BenchMARL applies before reading the specs."""
+        return model_transforms(env, self.config.get("observation_format", "dict"))
 
     def max_steps(self, env: EnvBase) -> int:
         return int(env.max_cycles)  # PettingZooWrapper passes attributes through to the env

@@ -28,12 +28,13 @@ from benchmark.api.protocol import MOVES
 from benchmark.api.sectors import N_DIRECTIONS
 from benchmark.dataset import Dataset, DatasetError, load_dataset
 from benchmark.envs.actions import direction_actions, to_action
-from benchmark.envs.arrays import FORMATS
+from benchmark.envs.arrays import Sizes, check_format, per_robot
 from benchmark.envs.directions import add_direction_infos, add_masks, team_targets, with_mask
 from benchmark.envs.draws import draw_key
 from benchmark.envs.episode_info import EMPTY_EPISODE_INFO, episode_info
 from benchmark.envs.rewards import Reward, StepChange, make_reward
 from benchmark.envs.tally import DISTANCES, tally
+from benchmark.envs.team_batch import TeamBatch
 from benchmark.sim.episode import EpisodeSpec
 from benchmark.sim.maps import UNKNOWN, explorable_mask
 from benchmark.sim.schedule import EpisodeKey
@@ -78,6 +79,7 @@ class ExplorationEnv(ParallelEnv):
         render_mode: str | None = None,
         observation_format: str = "dict",
         action_format: str = "moves",
+        image_layout: str = "chw",
         strict: bool = False,
         info_action_mask: bool = False,
     ) -> None:
@@ -90,7 +92,7 @@ class ExplorationEnv(ParallelEnv):
         direction (:func:`~benchmark.envs.actions.direction_actions`); ``info_action_mask``
         puts the ``directions`` mask in the infos too."""
         # Why this is long: it declares every attribute of the env, each with its docstring.
-        self._set_formats(observation_format, action_format)
+        self._set_formats(observation_format, action_format, image_layout)
         self.ds = dataset if isinstance(dataset, Dataset) else load_dataset(dataset)
         self.split = split
         names = conditions or [c.name for c in self.ds.conditions]
@@ -146,17 +148,16 @@ class ExplorationEnv(ParallelEnv):
         self.last_distance = np.zeros(rules.n_robots)
         """Distance each robot moved in the last step."""
 
-    def _set_formats(self, observation_format: str, action_format: str) -> None:
-        """``observation_format`` is ``"dict"``, ``"image"`` or ``"flat"``, ``action_format``
-        ``"moves"`` or ``"directions"`` (``docs/env.md``, "Formats")."""
-        if observation_format not in FORMATS:
-            raise ValueError(
-                f"observation_format {observation_format!r} is not one of {list(FORMATS)}"
-            )
+    def _set_formats(self, observation_format: str, action_format: str, layout: str) -> None:
+        """``observation_format`` is ``"dict"``, ``"image"``, ``"flat"`` or ``"egocentric"``
+        (:data:`~benchmark.envs.arrays.FORMATS`), ``action_format`` ``"moves"`` or
+        ``"directions"``, ``image_layout`` ``"chw"`` or ``"hwc"`` (``image`` and
+        ``egocentric`` only; ``docs/env.md``, "Formats")."""
+        self._format = check_format(observation_format, layout)
         if action_format not in ACTION_FORMATS:
             raise ValueError(f"action_format {action_format!r} is not one of {ACTION_FORMATS}")
         self.observation_format, self.action_format = observation_format, action_format
-        self._format = FORMATS[observation_format]
+        self.image_layout = layout
         self._targets: list[list[Cell | None]] = []
         self._masks = np.zeros((0, N_DIRECTIONS), dtype=np.int8)
         """Each robot's target and mask per direction this step (``directions`` only)."""
@@ -171,15 +172,16 @@ class ExplorationEnv(ParallelEnv):
     def _make_spaces(self) -> None:
         """One space object per agent, built once: PettingZoo asks for the same object on
         every call (and a library may seed it)."""
-        n, t_max, fmt = len(self.possible_agents), self.ds.rules.t_max, self._format
+        n, fmt = len(self.possible_agents), self._format
+        sizes = Sizes(self._shape, n, self.ds.rules.t_max, self.image_layout)
         directions = self.action_format == "directions"
         self.observation_spaces = {}
         for a in self.possible_agents:
-            space = fmt.space(self._shape, n, t_max)
+            space = fmt.space(sizes)
             self.observation_spaces[a] = with_mask(space) if directions else space
         n_actions = N_DIRECTIONS if directions else len(MOVES)
         self.action_spaces = {a: spaces.Discrete(n_actions) for a in self.possible_agents}
-        self._state_space = fmt.state_space(self._shape, n, t_max)
+        self._state_space = fmt.state_space(sizes)
 
     def observation_space(self, agent: str) -> spaces.Space:
         return self.observation_spaces[agent]
@@ -255,11 +257,12 @@ class ExplorationEnv(ParallelEnv):
 
     def state(self) -> np.ndarray:
         """What the team knows in the observation format's terms: ``dict``, every robot's own
-        map, then a mask of each robot's cell, int8[2N, H, W]; ``image`` and ``flat``, every
-        robot's observation stacked (``docs/env.md``, "Formats")."""
+        map, then a mask of each robot's cell, int8[2N, H, W]; the others, every robot's
+        observation stacked (``docs/env.md``, "Formats"): the format's batch state, K = 1."""
         team = self._require_team()
         # The env's own copies: a dict observation hands out views of the team's maps.
-        return self._format.state(team._replace(local_maps=self._maps, positions=self._positions))
+        own = TeamBatch.of(team._replace(local_maps=self._maps, positions=self._positions))
+        return self._format.state(own, self.image_layout)[0]
 
     def observe_robot(self, robot: int) -> Observation:
         """The full protocol observation of one robot (messages included), for wrappers; built
@@ -351,7 +354,8 @@ class ExplorationEnv(ParallelEnv):
         return dict(zip(self.possible_agents, values, strict=True))
 
     def _observations(self) -> dict[str, Any]:
-        observations = self._format.encode(self._require_team())
+        batch = TeamBatch.of(self._require_team())
+        observations = per_robot(self._format.encode(batch, self.image_layout))
         if self.action_format == "directions":
             observations = add_masks(observations, self._masks)
         return dict(zip(self.possible_agents, observations, strict=True))
