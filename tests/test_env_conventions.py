@@ -16,7 +16,7 @@ from pettingzoo.test import api_test, max_cycles_test, render_test, seed_test, s
 
 import benchmark.envs
 from benchmark.dataset import load_dataset
-from benchmark.envs import ExplorationEnv, mre_exploration_v1
+from benchmark.envs import ExplorationEnv, mre_exploration_v1, mre_exploration_v2
 from benchmark.envs.arrays import FORMATS
 from benchmark.envs.draws import FRESH_REPLICATES
 from benchmark.envs.exploration import ACTION_FORMATS
@@ -26,7 +26,7 @@ DS = load_dataset("usar-v1")
 
 
 def _env(**kwargs: object) -> AECEnv:
-    return mre_exploration_v1.env(dataset=DS, **kwargs)
+    return mre_exploration_v2.env(dataset=DS, **kwargs)
 
 
 FORMAT_PAIRS = list(itertools.product(FORMATS, ACTION_FORMATS))
@@ -42,21 +42,28 @@ def _formats(observation_format: str, action_format: str) -> SimpleNamespace:
     kwargs = {"dataset": DS, "observation_format": observation_format,
               "action_format": action_format}  # fmt: skip
     return SimpleNamespace(
-        parallel_env=functools.partial(mre_exploration_v1.parallel_env, **kwargs),
-        env=functools.partial(mre_exploration_v1.env, **kwargs),
+        parallel_env=functools.partial(mre_exploration_v2.parallel_env, **kwargs),
+        env=functools.partial(mre_exploration_v2.env, **kwargs),
     )
 
 
-def test_the_versioned_module_and_the_package_give_both_forms() -> None:
-    par = mre_exploration_v1.parallel_env(dataset=DS)
-    assert isinstance(par, ExplorationEnv)
+def test_the_versioned_modules_and_the_package_give_both_forms() -> None:
+    for module in (mre_exploration_v1, mre_exploration_v2):
+        par = module.parallel_env(dataset=DS)
+        assert isinstance(par, ExplorationEnv)
+        assert par.metadata["name"] == module.__name__.split(".")[-1] == module.metadata["name"]
+        assert par.metadata["render_modes"] == ["rgb_array"] and par.metadata["render_fps"] > 0
+        assert module.env(dataset=DS).metadata["name"] == module.metadata["name"]
     assert isinstance(benchmark.envs.env(dataset=DS), AECEnv)
-    assert benchmark.envs.parallel_env is mre_exploration_v1.parallel_env
-    assert (
-        par.metadata["name"] == "mre_exploration_v1" == mre_exploration_v1.__name__.split(".")[-1]
-    )
-    assert par.metadata["render_modes"] == ["rgb_array"] and par.metadata["render_fps"] > 0
-    assert _env().metadata["name"] == "mre_exploration_v1"
+    assert benchmark.envs.parallel_env is mre_exploration_v2.parallel_env
+
+
+def test_v1_keeps_its_default_reward_and_v2_has_the_score() -> None:
+    assert mre_exploration_v1.parallel_env(dataset=DS).reward.name == "explore"
+    assert mre_exploration_v2.parallel_env(dataset=DS).reward.name == "score"
+    # A reward or the thesis' weights given to v1 are taken as they are.
+    assert mre_exploration_v1.parallel_env(dataset=DS, reward="score").reward.name == "score"
+    assert mre_exploration_v1.parallel_env(dataset=DS, w_new=0.5).reward.name == "thesis"
 
 
 @pairs

@@ -60,7 +60,7 @@ class ExplorationEnv(ParallelEnv):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
-        "name": "mre_exploration_v1",
+        "name": "mre_exploration_v2",
         "render_modes": ["rgb_array"],
         "render_fps": 8,
         "is_parallelizable": True,
