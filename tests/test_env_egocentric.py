@@ -74,24 +74,25 @@ def test_a_small_map_is_scaled_up_and_off_the_map_is_outside_and_obstacle() -> N
     assert image[PLANE["row"]].max() == 0
 
 
-def _blocks(length: int) -> list[range]:
+def _blocks(length: int, side: int) -> list[range]:
     """The definition's blocks: b covers b * L // S up to the next block's start (or one cell)."""
-    starts = [b * length // SIDE for b in range(SIDE + 1)]
-    return [range(starts[b], max(starts[b + 1], starts[b] + 1)) for b in range(SIDE)]
+    starts = [b * length // side for b in range(side + 1)]
+    return [range(starts[b], max(starts[b + 1], starts[b] + 1)) for b in range(side)]
 
 
-def _reference(local: np.ndarray, i: int, position, mates, seen_at) -> np.ndarray:
+def _reference(local: np.ndarray, i: int, position, mates, seen_at, radius: int) -> np.ndarray:
     """One robot's egocentric planes from the format's definition, one block at a time."""
     h, w = local.shape
-    out = np.zeros((len(EGOCENTRIC_CHANNELS), SIDE, SIDE))
-    padded = np.full((h + 2 * RADIUS, w + 2 * RADIUS), OUTSIDE)
-    padded[RADIUS : RADIUS + h, RADIUS : RADIUS + w] = local
+    side = 2 * radius + 1
+    out = np.zeros((len(EGOCENTRIC_CHANNELS), side, side))
+    padded = np.full((h + 2 * radius, w + 2 * radius), OUTSIDE)
+    padded[radius : radius + h, radius : radius + w] = local
     r, c = position
-    window = padded[r : r + SIDE, c : c + SIDE]
+    window = padded[r : r + side, c : c + side]
     out[0], out[2], out[3] = window == 0, window == -1, window == OUTSIDE
     out[1] = (window == 1) | (window == OUTSIDE)
-    rows, cols = _blocks(h), _blocks(w)
-    for a, b in np.ndindex(SIDE, SIDE):
+    rows, cols = _blocks(h, side), _blocks(w, side)
+    for a, b in np.ndindex(side, side):
         block = local[np.ix_(rows[a], cols[b])]
         out[5:8, a, b] = (block == 0).mean(), (block == 1).mean(), (block == -1).mean()
         out[8, a, b] = r in rows[a] and c in cols[b]
@@ -99,8 +100,8 @@ def _reference(local: np.ndarray, i: int, position, mates, seen_at) -> np.ndarra
             if j != i and seen_at[j] >= 0:
                 out[9, a, b] = out[9, a, b] or (mr in rows[a] and mc in cols[b])
     for j, (mr, mc) in enumerate(mates):
-        if j != i and seen_at[j] >= 0 and max(abs(mr - r), abs(mc - c)) <= RADIUS:
-            out[4, mr - r + RADIUS, mc - c + RADIUS] = 1
+        if j != i and seen_at[j] >= 0 and max(abs(mr - r), abs(mc - c)) <= radius:
+            out[4, mr - r + radius, mc - c + radius] = 1
     out[10], out[11] = r / (h - 1), c / (w - 1)
     return out
 
@@ -116,18 +117,22 @@ def _world_team(dataset: str, map_index: int, steps: int, seed: int) -> TeamBatc
     return TeamBatch.of(world.observe_team())
 
 
-@pytest.mark.parametrize(("dataset", "map_index"), [("usar-v1", 0), ("floorplan-v1", 1),
-                                                   ("large-v1", 0), ("large-v1", 2)])  # fmt: skip
+@pytest.mark.parametrize(
+    ("dataset", "map_index", "radius"),
+    [("usar-v1", 0, RADIUS), ("floorplan-v1", 1, RADIUS), ("large-v1", 0, RADIUS),
+     ("large-v1", 2, RADIUS), ("usar-v1", 3, 5), ("floorplan-v1", 2, 7)],
+)  # fmt: skip
 def test_every_plane_is_its_definition_on_real_maps_of_every_size(
-    dataset: str, map_index: int
+    dataset: str, map_index: int, radius: int
 ) -> None:
-    """20x20 (scaled up), 40x40 (blocks of 1 and 2 cells), 100x100 and 200x200 maps."""
+    """20x20 (scaled up), 40x40 (blocks of 1 and 2 cells), 100x100 and 200x200 maps; smaller
+    windows pool a 20x20 map too."""
     team = _world_team(dataset, map_index, steps=40, seed=map_index)
-    chw, hwc = egocentric.encode(team), egocentric.encode(team, "hwc")
+    chw, hwc = egocentric.encode(team, "chw", radius), egocentric.encode(team, "hwc", radius)
     for i in range(3):
         expected = _reference(
             team.local_maps[0, i], i, team.positions[0, i], team.teammate_positions[0, i],
-            team.teammate_seen_at[0, i],
+            team.teammate_seen_at[0, i], radius,
         )  # fmt: skip
         np.testing.assert_allclose(chw[0, i], expected, rtol=1e-6, atol=1e-7, err_msg=f"{i}")
         np.testing.assert_array_equal(hwc[0, i], np.floor(expected * 255 + 0.5).transpose(1, 2, 0))
@@ -158,3 +163,18 @@ def test_every_track_gives_the_same_observation_and_state_spaces() -> None:
     assert all(pair == (egocentric.space("hwc"), egocentric.state_space(3, "hwc"))
                for pair in spaces.values())  # fmt: skip
     assert spaces["usar-v1"][0].shape == (SIDE, SIDE, len(EGOCENTRIC_CHANNELS))
+
+
+def test_the_radius_sets_the_image_and_bad_radii_are_refused_by_name() -> None:
+    env = ExplorationEnv("usar-v1", observation_format="egocentric", egocentric_radius=8)
+    obs, _ = env.reset(seed=1)
+    assert obs["robot_0"].shape == env.observation_space("robot_0").shape == (12, 17, 17)
+    assert env.state().shape == env.state_space.shape == (36, 17, 17)
+    for bad in (0, -3, 2.5, True, "8"):
+        with pytest.raises(ValueError, match=f"egocentric_radius must be a positive number of "
+                           f"cells: {bad!r}"):  # fmt: skip
+            ExplorationEnv("usar-v1", observation_format="egocentric", egocentric_radius=bad)
+    with pytest.raises(
+        ValueError, match="egocentric_radius applies to observation_format 'egocentric', not 'flat'"
+    ):
+        ExplorationEnv("usar-v1", observation_format="flat", egocentric_radius=8)

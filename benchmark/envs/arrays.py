@@ -148,6 +148,17 @@ def _flat_state_space(s: Sizes) -> spaces.Box:
     return spaces.Box(np.tile(one.low, s.n_robots), np.tile(one.high, s.n_robots), dtype=np.float32)
 
 
+def egocentric_format(radius: int) -> ObservationFormat:
+    """The ``egocentric`` format with a window of ``radius`` cells each side."""
+    return ObservationFormat(
+        lambda s: egocentric.space(s.image_layout, radius),
+        lambda batch, layout: egocentric.encode(batch, layout, radius),
+        lambda s: egocentric.state_space(s.n_robots, s.image_layout, radius),
+        lambda batch, layout: egocentric.state(batch, layout, radius),
+        IMAGE_LAYOUTS,
+    )
+
+
 FORMATS: dict[str, ObservationFormat] = {
     "dict": ObservationFormat(
         lambda s: dict_space(s.shape, s.n_robots, s.t_max),
@@ -168,22 +179,30 @@ FORMATS: dict[str, ObservationFormat] = {
         _flat_state_space,
         lambda batch, layout: batch_flats(batch).reshape(len(batch.step), -1),
     ),
-    "egocentric": ObservationFormat(
-        lambda s: egocentric.space(s.image_layout),
-        egocentric.encode,
-        lambda s: egocentric.state_space(s.n_robots, s.image_layout),
-        lambda batch, layout: stack_robots(egocentric.encode(batch, layout), layout),
-        IMAGE_LAYOUTS,
-    ),
+    "egocentric": egocentric_format(egocentric.RADIUS),
 }
-"""Observation formats by the name ``observation_format`` takes."""
+"""Observation formats by the name ``observation_format`` takes (``egocentric`` with its
+default radius)."""
 
 
-def check_format(observation_format: str, image_layout: str) -> ObservationFormat:
-    """The format ``observation_format`` names, if it takes ``image_layout``."""
+def check_format(
+    observation_format: str, image_layout: str, egocentric_radius: int | None = None
+) -> ObservationFormat:
+    """The format ``observation_format`` names, if it takes ``image_layout`` (and, for
+    ``egocentric``, with ``egocentric_radius``, default :data:`egocentric.RADIUS`)."""
     if observation_format not in FORMATS:
         raise ValueError(f"observation_format {observation_format!r} is not one of {list(FORMATS)}")
     fmt = FORMATS[observation_format]
+    if egocentric_radius is not None:
+        if observation_format != "egocentric":
+            raise ValueError(
+                f"egocentric_radius applies to observation_format 'egocentric', not "
+                f"{observation_format!r}"
+            )
+        radius = egocentric_radius
+        if isinstance(radius, bool) or not isinstance(radius, int | np.integer) or radius < 1:
+            raise ValueError(f"egocentric_radius must be a positive number of cells: {radius!r}")
+        fmt = egocentric_format(int(radius))
     if image_layout not in IMAGE_LAYOUTS:
         raise ValueError(f"image_layout {image_layout!r} is not one of {list(IMAGE_LAYOUTS)}")
     if image_layout not in fmt.layouts:

@@ -1,24 +1,24 @@
-"""The ``egocentric`` observation format: one image of :data:`SIDE` x :data:`SIDE` cells
-whatever the map's size, so one network trains on a track's 20x20 maps and plays another's
-200x200 ones.
+"""The ``egocentric`` observation format: one image of S x S cells whatever the map's size
+(S = 2R + 1, R the ``egocentric_radius``, :data:`RADIUS` by default), so one network trains on a
+track's 20x20 maps and plays another's 200x200 ones.
 
 Its :data:`EGOCENTRIC_CHANNELS` planes, in order:
 
-- ``near_*``: the robot's own map in a window of ``2 * RADIUS + 1`` cells centred on it: free,
-  obstacle, unknown, and ``outside`` the map (those cells also obstacles, as the protocol counts
-  them); ``near_teammates``, the met teammates' last known cells inside the window;
-- ``map_*``: the robot's whole map pooled to :data:`SIDE` x :data:`SIDE` blocks: the fraction
-  of each block's cells known free, obstacle and unknown (a map smaller than the image is
-  scaled up, each block one cell, nearest-neighbour; a larger one, each block about
-  ``H / SIDE`` cells); ``map_own_cell`` and ``map_teammates``, the blocks holding the robot's
-  cell and its met teammates' last known cells;
+- ``near_*``: the robot's own map in a window of S x S cells centred on it: free, obstacle,
+  unknown, and ``outside`` the map (those cells also obstacles, as the protocol counts them);
+  ``near_teammates``, the met teammates' last known cells inside the window;
+- ``map_*``: the robot's whole map pooled to S x S blocks: the fraction of each block's cells
+  known free, obstacle and unknown (a map smaller than the image is scaled up, each block one
+  cell, nearest-neighbour; a larger one, each block about H / S cells); ``map_own_cell`` and
+  ``map_teammates``, the blocks holding the robot's cell and its met teammates' last known
+  cells;
 - ``row``, ``col``: the robot's position normalised to 0 .. 1 (``row / (H - 1)``), every cell.
 
-RADIUS = 18 covers the sensor and communication ranges (4 on every track) four times over, and
-makes the image 37 pixels wide, what SB3's NatureCNN needs (36 at least). The layouts are
-:mod:`benchmark.envs.planes`': chw float32 with the fractions as they are, hwc uint8 with
-them times 255, rounded. One compiled pass fills a batch of K x N robots
-(:func:`_fill`); the state stacks every robot's image.
+R = 18 covers the sensor and communication ranges (4 on every track) four times over, and makes
+the image 37 pixels wide, what SB3's NatureCNN needs (36 at least); a smaller R costs less (the
+cost is per pixel). The layouts are :mod:`benchmark.envs.planes`': chw float32 with the
+fractions as they are, hwc uint8 with them times 255, rounded. One compiled pass fills a batch
+of K x N robots (:func:`_fill`); the state stacks every robot's image.
 """
 
 from __future__ import annotations
@@ -34,9 +34,10 @@ from benchmark.envs.team_batch import TeamBatch
 from benchmark.sim.maps import FREE, OBSTACLE
 
 RADIUS = 18
-"""Cells the near window reaches from the robot on each side."""
+"""Cells the near window reaches from the robot on each side, by default
+(``egocentric_radius``)."""
 SIDE = 2 * RADIUS + 1
-"""The image's height and width (the near window's, and the pooled map's)."""
+"""The image's height and width by default (the near window's, and the pooled map's)."""
 EGOCENTRIC_CHANNELS = (
     "near_free", "near_obstacle", "near_unknown", "near_outside", "near_teammates",
     "map_free", "map_obstacle", "map_unknown", "map_own_cell", "map_teammates",
@@ -45,44 +46,45 @@ EGOCENTRIC_CHANNELS = (
 """The egocentric planes, in order."""
 
 
-def space(layout: str) -> spaces.Box:
+def space(layout: str, radius: int = RADIUS) -> spaces.Box:
     """One robot's egocentric image, the same on every map size."""
-    return planes_box(len(EGOCENTRIC_CHANNELS), (SIDE, SIDE), layout)
+    return planes_box(len(EGOCENTRIC_CHANNELS), (2 * radius + 1,) * 2, layout)
 
 
-def state_space(n_robots: int, layout: str) -> spaces.Box:
+def state_space(n_robots: int, layout: str, radius: int = RADIUS) -> spaces.Box:
     """The team's images stacked (:func:`benchmark.envs.planes.stack_robots`)."""
-    return planes_box(n_robots * len(EGOCENTRIC_CHANNELS), (SIDE, SIDE), layout)
+    return planes_box(n_robots * len(EGOCENTRIC_CHANNELS), (2 * radius + 1,) * 2, layout)
 
 
-def encode(batch: TeamBatch, layout: str = "chw") -> np.ndarray:
-    """Every robot's egocentric image, [K, N, C, SIDE, SIDE] (chw) or [K, N, SIDE, SIDE, C]
-    (hwc), one fresh array."""
+def encode(batch: TeamBatch, layout: str = "chw", radius: int = RADIUS) -> np.ndarray:
+    """Every robot's egocentric image, [K, N, C, S, S] (chw) or [K, N, S, S, C] (hwc), S = 2 *
+    ``radius`` + 1, one fresh array."""
     k, n, h, w = batch.local_maps.shape
+    side = 2 * radius + 1
     # Not zeroed here: the kernel zeroes each robot's image while it is in cache (a fresh
     # zeroed array's first writes cost as much as the whole fill on 20x20 maps).
-    out, planes, one = planes_out(k, n, len(EGOCENTRIC_CHANNELS), (SIDE, SIDE), layout, False)
-    (rows, inv_rows), (cols, inv_cols) = block_edges(h), block_edges(w)
+    out, planes, one = planes_out(k, n, len(EGOCENTRIC_CHANNELS), (side, side), layout, False)
+    (rows, inv_rows), (cols, inv_cols) = block_edges(h, side), block_edges(w, side)
     _fill(
         batch.local_maps, batch.positions, batch.teammate_positions, batch.teammate_seen_at,
-        rows, cols, inv_rows, inv_cols, one, 0.5 if layout == "hwc" else 0.0, planes,
+        rows, cols, inv_rows, inv_cols, one, 0.5 if layout == "hwc" else 0.0, planes, out,
     )  # fmt: skip
     return out
 
 
-def state(batch: TeamBatch, layout: str = "chw") -> np.ndarray:
-    """[K, N * C, SIDE, SIDE] (chw) or [K, SIDE, SIDE, N * C] (hwc)."""
-    return stack_robots(encode(batch, layout), layout)
+def state(batch: TeamBatch, layout: str = "chw", radius: int = RADIUS) -> np.ndarray:
+    """[K, N * C, S, S] (chw) or [K, S, S, N * C] (hwc)."""
+    return stack_robots(encode(batch, layout, radius), layout)
 
 
 @cache
-def block_edges(length: int) -> tuple[np.ndarray, np.ndarray]:
-    """The pooled map's blocks along an axis of ``length`` cells: int64[2, SIDE], block b
-    covering cells ``lo[b]`` (row 0) to ``hi[b]`` (row 1, excluded), and float64[SIDE], one
-    over each block's length. ``lo = b * length // SIDE``, ``hi`` the next block's ``lo``, or
-    ``lo + 1`` where that is no further (a map smaller than the image: each block one cell,
-    nearest-neighbour). Built once per length, read-only."""
-    lo = np.arange(SIDE + 1) * length // SIDE
+def block_edges(length: int, side: int = SIDE) -> tuple[np.ndarray, np.ndarray]:
+    """The pooled map's ``side`` blocks along an axis of ``length`` cells: int64[2, side],
+    block b covering cells ``lo[b]`` (row 0) to ``hi[b]`` (row 1, excluded), and
+    float64[side], one over each block's length. ``lo = b * length // side``, ``hi`` the next
+    block's ``lo``, or ``lo + 1`` where that is no further (a map smaller than the image: each
+    block one cell, nearest-neighbour). Built once per length, read-only."""
+    lo = np.arange(side + 1) * length // side
     edges = np.stack([lo[:-1], np.maximum(lo[1:], lo[:-1] + 1)])
     inverse = 1.0 / (edges[1] - edges[0])
     edges.flags.writeable = inverse.flags.writeable = False
@@ -90,9 +92,11 @@ def block_edges(length: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True)
-def _fill(maps, positions, mates, seen_at, rows, cols, inv_rows, inv_cols, one, half, out):
-    """Writes every robot's planes into ``out`` ([K, N, C, SIDE, SIDE], zeroed, any strides):
-    a full cell is ``one``, a fraction f is ``f * one + half`` (half rounds it for uint8)."""
+def _fill(maps, positions, mates, seen_at, rows, cols, inv_rows, inv_cols, one, half, out, raw):
+    """Writes every robot's planes into ``out`` ([K, N, C, SIDE, SIDE], any strides), a view
+    of ``raw`` ([K, N, ...], C-contiguous, zeroed here robot by robot, in cache: through the
+    strided view it took longer than the planes): a full cell is ``one``, a fraction f is
+    ``f * one + half`` (half rounds it for uint8)."""
     k_count, n, h, w = maps.shape
     side = out.shape[-1]
     radius = side // 2
@@ -101,7 +105,7 @@ def _fill(maps, positions, mates, seen_at, rows, cols, inv_rows, inv_cols, one, 
     for k in range(k_count):
         for i in range(n):
             local, planes = maps[k, i], out[k, i]
-            planes[:] = 0
+            raw[k, i] = 0
             r0, c0 = positions[k, i, 0], positions[k, i, 1]
             for a in range(side):
                 r = r0 - radius + a

@@ -80,6 +80,7 @@ class ExplorationEnv(ParallelEnv):
         observation_format: str = "dict",
         action_format: str = "moves",
         image_layout: str = "chw",
+        egocentric_radius: int | None = None,
         strict: bool = False,
         info_action_mask: bool = False,
     ) -> None:
@@ -92,7 +93,7 @@ class ExplorationEnv(ParallelEnv):
         direction (:func:`~benchmark.envs.actions.direction_actions`); ``info_action_mask``
         puts the ``directions`` mask in the infos too."""
         # Why this is long: it declares every attribute of the env, each with its docstring.
-        self._set_formats(observation_format, action_format, image_layout)
+        self._set_formats(observation_format, action_format, image_layout, egocentric_radius)
         self.ds = dataset if isinstance(dataset, Dataset) else load_dataset(dataset)
         self.split = split
         names = conditions or [c.name for c in self.ds.conditions]
@@ -148,12 +149,15 @@ class ExplorationEnv(ParallelEnv):
         self.last_distance = np.zeros(rules.n_robots)
         """Distance each robot moved in the last step."""
 
-    def _set_formats(self, observation_format: str, action_format: str, layout: str) -> None:
+    def _set_formats(
+        self, observation_format: str, action_format: str, layout: str, radius: int | None
+    ) -> None:
         """``observation_format`` is ``"dict"``, ``"image"``, ``"flat"`` or ``"egocentric"``
         (:data:`~benchmark.envs.arrays.FORMATS`), ``action_format`` ``"moves"`` or
         ``"directions"``, ``image_layout`` ``"chw"`` or ``"hwc"`` (``image`` and
-        ``egocentric`` only; ``docs/env.md``, "Formats")."""
-        self._format = check_format(observation_format, layout)
+        ``egocentric`` only), ``egocentric_radius`` the egocentric window's (default 18;
+        ``docs/env.md``, "Formats")."""
+        self._format = check_format(observation_format, layout, radius)
         if action_format not in ACTION_FORMATS:
             raise ValueError(f"action_format {action_format!r} is not one of {ACTION_FORMATS}")
         self.observation_format, self.action_format = observation_format, action_format
