@@ -1,7 +1,8 @@
 """MARL libraries take the environment as it is, unmocked: SuperSuit's vector environments and
-transforms, and TorchRL's ``PettingZooWrapper`` (its spec check, seeded rollouts) and
-``ParallelEnv``. Each library's result is compared with the plain environment played with the
-same seeds and actions, so a wrapper that drops, reorders or reseeds anything fails here.
+transforms, TorchRL's ``PettingZooWrapper`` (its spec check, seeded rollouts) and
+``ParallelEnv``, BenchMARL's task and models, Stable-Baselines3's CnnPolicy. Each library's
+result is compared with the plain environment played with the same seeds and actions, so a
+wrapper that drops, reorders or reseeds anything fails here.
 The libraries are the ``marl`` extra (``pyproject.toml``), which ``.[dev]`` installs."""
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import pytest
 import supersuit as ss
 import torch
 from tensordict import TensorDictBase
-from torchrl.envs import ParallelEnv, PettingZooWrapper
+from torchrl.envs import Compose, ParallelEnv, PettingZooWrapper, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 from benchmark.dataset import load_dataset
@@ -275,3 +276,151 @@ def test_benchmarl_task_class_builds_the_env_and_names_its_parts(action_format: 
     else:
         assert mask is not None and mask["robot", "action_mask"].shape == (3, 8)
     assert task.action_spec(env)["robot", "action"].space.n == (8 if nested else 9)
+
+
+def _task_env(**config: Any) -> tuple[Any, TransformedEnv]:
+    """The task and its env as BenchMARL builds it: the task's transforms on the wrapper."""
+    from benchmark.envs.benchmarl_task import ExplorationTask
+
+    task = ExplorationTask.EXPLORATION.get_task(
+        config={"dataset": DS, "max_cycles": CYCLES, **config}
+    )
+    env = task.get_env_fun(num_envs=1, continuous_actions=False, seed=3, device="cpu")()
+    return task, TransformedEnv(env, Compose(*task.get_env_transforms(env)))
+
+
+@pytest.mark.parametrize(("fmt", "layout"), [("dict", "chw"), ("image", "hwc"),
+                                             ("egocentric", "hwc")])  # fmt: skip
+def test_benchmarl_task_hands_its_models_float_leaves_they_take(fmt: str, layout: str) -> None:
+    """BenchMARL's MLP takes [agents, features] leaves, its CNN [agents, X, Y, C], as floats:
+    the task's transforms flatten the dict (and its state) and scale hwc planes to 0 .. 1, the
+    values the plain env's (the wrapper seeded 3, then the rollout's reset: the next episode)."""
+    task, env = _task_env(observation_format=fmt, image_layout=layout)
+    first = env.rollout(3, policy=SeededPolicy(0), break_when_any_done=False)[0]
+    check_env_specs(env)
+    specs = task.observation_spec(env)
+    state = task.state_spec(env)["state"]
+    assert state.dtype == torch.float32
+    for key in specs.keys(True, True):
+        assert specs[key].dtype == torch.float32
+        assert len(specs[key].shape) == (2 if fmt == "dict" else 4)
+    plain = _env(observation_format=fmt, image_layout=layout)
+    plain.reset(seed=3)
+    obs, _ = plain.reset()
+    if fmt == "dict":
+        assert len(state.shape) == 1
+        maps = np.stack([obs[a]["local_map"] for a in AGENTS]).reshape(3, -1)
+        np.testing.assert_array_equal(first["robot", "observation", "local_map"], maps)
+        np.testing.assert_array_equal(first["state"], plain.state().ravel())
+        unreachable = first["robot", "observation", "goal_unreachable"]
+        assert unreachable.shape == (3, 2)  # TorchRL's one-hot of Discrete(2)
+    else:
+        images = np.stack([obs[a] for a in AGENTS]).astype(np.float32) / 255
+        np.testing.assert_allclose(first["robot", "observation"], images, rtol=1e-6)
+        np.testing.assert_allclose(first["state"], plain.state() / 255, rtol=1e-6)
+        assert 0 < images.max() <= 1
+
+
+def _small(config: Any) -> Any:
+    """A BenchMARL model config made small enough to train in a test."""
+    if hasattr(config, "cnn_num_cells"):
+        config.cnn_num_cells, config.cnn_strides, config.mlp_num_cells = [8, 8], 2, [16]
+    else:
+        config.num_cells = [32]
+    return config
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("fmt", "layout", "model"), [("dict", "chw", "mlp"),
+                         ("image", "hwc", "cnn"), ("egocentric", "hwc", "cnn")])  # fmt: skip
+def test_benchmarl_mappo_trains_an_iteration(
+    tmp_path: Any, fmt: str, layout: str, model: str
+) -> None:
+    """BenchMARL's own MAPPO with its MLP on ``dict`` (its MLP refused the dict's leaves) and
+    its CNN on hwc planes (it refused ``image``'s chw: negative dimension -448): one
+    iteration collects its frames and changes the policy's weights."""
+    from benchmarl.algorithms import MappoConfig
+    from benchmarl.experiment import Experiment, ExperimentConfig
+    from benchmarl.models.cnn import Cnn, CnnConfig
+    from benchmarl.models.mlp import Mlp, MlpConfig
+
+    from benchmark.envs.benchmarl_task import ExplorationTask
+
+    task = ExplorationTask.EXPLORATION.get_task(
+        config={"dataset": DS, "max_cycles": CYCLES, "observation_format": fmt,
+                "image_layout": layout}
+    )  # fmt: skip
+    config = ExperimentConfig.get_from_yaml()
+    config.sampling_device = config.train_device = config.buffer_device = "cpu"
+    config.max_n_iters, config.max_n_frames = 1, None
+    config.on_policy_collected_frames_per_batch = 40
+    config.on_policy_n_envs_per_worker, config.on_policy_minibatch_size = 1, 20
+    config.on_policy_n_minibatch_iters = 1
+    config.evaluation = config.render = config.create_json = config.checkpoint_at_end = False
+    config.loggers, config.save_folder = [], str(tmp_path)
+    model_config = CnnConfig if model == "cnn" else MlpConfig
+    experiment = Experiment(
+        task=task, algorithm_config=MappoConfig.get_from_yaml(),
+        model_config=_small(model_config.get_from_yaml()),
+        critic_model_config=_small(model_config.get_from_yaml()), seed=0, config=config,
+    )  # fmt: skip
+    kind = Cnn if model == "cnn" else Mlp
+    assert any(isinstance(m, kind) for m in experiment.policy.modules())
+    before = [p.detach().clone() for p in experiment.policy.parameters()]
+    experiment.run()
+    assert experiment.n_iters_performed == 1 and experiment.total_frames == 40
+    after = list(experiment.policy.parameters())
+    assert all(torch.isfinite(p).all() for p in after)
+    assert any(not torch.equal(b, a) for b, a in zip(before, after, strict=True))
+
+
+# ---------------------------------------------------------------------------------- SB3
+
+
+def test_sb3_takes_hwc_planes_as_images_and_chw_only_as_normalised_ones() -> None:
+    """SB3's CnnPolicy asks ``is_image_space``: uint8, 0 .. 255 (hwc), or, with
+    ``normalize_images=False``, any 3-d Box (chw's float32 0 .. 1)."""
+    from stable_baselines3.common.preprocessing import is_image_space
+
+    for fmt in ("image", "egocentric"):
+        assert is_image_space(_env(observation_format=fmt, image_layout="hwc").observation_space(
+            "robot_0"))  # fmt: skip
+        chw = _env(observation_format=fmt).observation_space("robot_0")
+        assert not is_image_space(chw) and is_image_space(chw, normalized_image=True)
+
+
+def _sb3_vec(dataset: Any) -> Any:
+    """Robots of one egocentric hwc env as an SB3 vector env, through SuperSuit."""
+    env = mre_exploration_v1.parallel_env(
+        dataset=dataset, max_cycles=CYCLES, observation_format="egocentric", image_layout="hwc"
+    )
+    return ss.concat_vec_envs_v1(
+        ss.pettingzoo_env_to_vec_env_v1(env), 1, num_cpus=0, base_class="stable_baselines3"
+    )
+
+
+@pytest.mark.slow
+def test_sb3_cnn_policy_learns_on_egocentric_and_plays_another_tracks_maps() -> None:
+    """PPO's CnnPolicy (NatureCNN, 36 px at least: egocentric is 37) learns a few steps on
+    usar-v1's 20x20 maps, then the same network acts on floorplan-v1's 40x40 ones."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.torch_layers import NatureCNN
+    from stable_baselines3.common.utils import set_random_seed
+
+    train = _sb3_vec(DS)
+    # SuperSuit's SB3 wrapper has no seed() for PPO(seed=...): seed the copies and networks.
+    train.venv.reset(seed=0)
+    set_random_seed(0)
+    model = PPO("CnnPolicy", train, n_steps=16, batch_size=24, n_epochs=1, device="cpu")
+    assert isinstance(model.policy.features_extractor, NatureCNN)
+    before = [p.detach().clone() for p in model.policy.parameters()]
+    model.learn(total_timesteps=48)
+    after = list(model.policy.parameters())
+    assert any(not torch.equal(b, a) for b, a in zip(before, after, strict=True))
+    other = _sb3_vec(load_dataset("floorplan-v1"))
+    assert other.observation_space == train.observation_space
+    obs = other.reset()
+    actions, _ = model.predict(obs, deterministic=True)
+    assert actions.shape == (3,) and all(0 <= a < 9 for a in actions)
+    train.close()
+    other.close()
