@@ -162,7 +162,7 @@ def egocentric_format(radius: int) -> ObservationFormat:
 FORMATS: dict[str, ObservationFormat] = {
     "dict": ObservationFormat(
         lambda s: dict_space(s.shape, s.n_robots, s.t_max),
-        lambda batch, layout: dict_batch(batch),
+        dict_batch,
         lambda s: state_space(s.shape, s.n_robots),
         lambda batch, layout: state_array(batch.local_maps, batch.positions),
     ),

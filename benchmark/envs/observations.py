@@ -38,9 +38,10 @@ def dict_space(shape: tuple[int, int], n_robots: int, t_max: int) -> spaces.Dict
     )
 
 
-def dict_batch(batch: TeamBatch) -> dict[str, np.ndarray]:
+def dict_batch(batch: TeamBatch, layout: str = "chw") -> dict[str, np.ndarray]:
     """The dict format of K teams: each key's [K, N, ...] array, the batch's own arrays (views,
-    no copies: hand over a batch nothing else reads), ``goal_unreachable`` int64[K, N]."""
+    no copies: hand over a batch nothing else reads), ``goal_unreachable`` int64[K, N]; the
+    layout is chw (there are no planes)."""
     return {
         "local_map": batch.local_maps,
         "position": batch.positions,

@@ -35,10 +35,10 @@ class TeamBatch(NamedTuple):
     def of(cls, team: TeamObservation) -> TeamBatch:
         """One team as a batch of one: views of its arrays (a change to them shows here)."""
         return cls(
-            np.array([team.step], dtype=np.int64),
+            np.array((team.step,), dtype=np.int64),
             team.local_maps[None],
             team.positions[None],
             team.teammate_positions[None],
             team.teammate_seen_at[None],
-            np.array([team.goal_unreachable], dtype=bool),
+            np.array(team.goal_unreachable, dtype=bool)[None],
         )
