@@ -13,8 +13,9 @@ from torchrl.envs import PettingZooWrapper
 from torchrl.envs.utils import check_env_specs
 
 from benchmark.dataset import load_dataset
-from benchmark.envs import mre_exploration_v1
+from benchmark.envs import ExplorationEnv
 from benchmark.envs.batched_torchrl import GROUP, BatchedTorchRLEnv, make_env
+from benchmark.perf.collectors import collector_rate
 
 DS = load_dataset("usar-v1")
 CYCLES = 20  # short episodes: a rollout of 45 steps ends two in every slot
@@ -29,9 +30,7 @@ def _batched(k: int, seed: int, fmt: str, action_format: str) -> BatchedTorchRLE
 
 
 def _wrapped(seed: int, fmt: str, action_format: str) -> PettingZooWrapper:
-    env = mre_exploration_v1.parallel_env(
-        dataset=DS, max_cycles=CYCLES, observation_format=fmt, action_format=action_format
-    )
+    env = ExplorationEnv(DS, max_cycles=CYCLES, observation_format=fmt, action_format=action_format)
     return PettingZooWrapper(env, categorical_actions=True, return_state=True, seed=seed)
 
 
@@ -175,3 +174,25 @@ def test_make_env_builds_the_batched_env_from_a_task_config() -> None:
     assert env.batch_size == (2,) and env.max_cycles == 30
     with pytest.raises(ValueError, match="does not render"):
         make_env(2, "cpu", dataset=DS, render_mode="rgb_array")
+
+
+def test_the_collector_rate_counts_a_frame_a_team_step_and_the_episode_ends() -> None:
+    """After one untimed batch of 10 steps, 4 batches of 10: steps 11 to 50 of each slot, whose
+    episodes end at steps 20 and 40."""
+    rate = collector_rate("batched", lambda: _batched(3, 0, "flat", "moves"), 3 * 10, batches=4)
+    assert (rate.team_steps, rate.episodes) == (3 * 40, 3 * 2)
+    assert rate.seconds > 0
+
+
+def test_rand_action_keeps_to_the_mask_and_lets_a_robot_with_none_open_take_any() -> None:
+    """Seed 6, slot 1: robot 2 has no sector open at step 5 (TorchRL's sampling fails on an
+    all-closed mask; every direction stays there)."""
+    env, policy = _batched(3, 6, "flat", "directions"), SeededPolicy(0)
+    td = env.reset()
+    for _ in range(5):
+        _, td = env.step_and_maybe_reset(policy(td))
+    mask = td[GROUP, "action_mask"]
+    assert (~mask.any(-1)).nonzero().tolist() == [[1, 2]]
+    for _ in range(20):
+        action = env.rand_action(td)[GROUP, "action"]
+        assert mask.gather(-1, action.unsqueeze(-1)).squeeze(-1)[mask.any(-1)].all()

@@ -200,10 +200,12 @@ class BatchedTorchRLEnv(EnvBase):
 
     def _mask_actions(self, observations: Any) -> None:
         """Mask the action spec with the next actions' mask, as PettingZooWrapper does, so that
-        ``rand_action`` and collectors' random policies sample open directions only."""
+        ``rand_action`` samples open directions only; a robot with none open may take any (each
+        stays), where TorchRL's sampling fails on an all-closed mask."""
         if self.has_action_mask:
-            mask = torch.from_numpy(observations[MASK].astype(bool)).to(self.device)
-            self.action_spec[GROUP, "action"].update_mask(mask)
+            mask = torch.from_numpy(observations[MASK].astype(bool))
+            mask |= ~mask.any(-1, keepdim=True)
+            self.action_spec[GROUP, "action"].update_mask(mask.to(self.device))
 
     def _output(self, observations: Any, state: np.ndarray, infos: dict[str, Any]) -> TensorDict:
         """The observation keys of a step's or reset's output, from the batched env's arrays."""
