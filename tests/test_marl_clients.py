@@ -251,14 +251,19 @@ def test_torchrl_parallel_env_of_two_wrapped_envs_is_seeded() -> None:
 
 # ---------------------------------------------------------------------------------- BenchMARL
 
+BACKENDS = ("batched", "pettingzoo")
 
+
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("action_format", ["moves", "directions"])
-def test_benchmarl_task_class_builds_the_env_and_names_its_parts(action_format: str) -> None:
-    """The task class the package ships (benchmark/envs/benchmarl_task.py); its training is
-    tests/test_marl_recipes.py's."""
+def test_benchmarl_task_class_builds_the_env_and_names_its_parts(
+    action_format: str, backend: str
+) -> None:
+    """The task class the package ships (benchmark/envs/benchmarl_task.py), on either backend;
+    its training is tests/test_marl_recipes.py's."""
     from benchmark.envs.benchmarl_task import ExplorationTask
 
-    config = {"dataset": DS, "max_cycles": 30, "observation_format": "flat"}
+    config = {"dataset": DS, "max_cycles": 30, "observation_format": "flat", "backend": backend}
     task = ExplorationTask.EXPLORATION.get_task(config={**config, "action_format": action_format})
     env = task.get_env_fun(num_envs=1, continuous_actions=False, seed=0, device="cpu")()
     assert task.group_map(env) == {"robot": AGENTS} and task.max_steps(env) == 30
@@ -278,8 +283,22 @@ def test_benchmarl_task_class_builds_the_env_and_names_its_parts(action_format: 
     assert task.action_spec(env)["robot", "action"].space.n == (8 if nested else 9)
 
 
+def test_benchmarl_task_backend_is_batched_by_default_and_checked() -> None:
+    from benchmark.envs.batched_torchrl import BatchedTorchRLEnv
+    from benchmark.envs.benchmarl_task import ExplorationTask
+
+    task = ExplorationTask.EXPLORATION.get_task(config={"dataset": DS, "max_cycles": 30})
+    env = task.get_env_fun(num_envs=4, continuous_actions=False, seed=0, device="cpu")()
+    assert isinstance(env, BatchedTorchRLEnv) and env.batch_size == (4,)
+    assert env.core.reward.name == "explore"  # v1's default, as the pettingzoo backend's
+    bad = ExplorationTask.EXPLORATION.get_task(config={"dataset": DS, "backend": "vmas"})
+    with pytest.raises(ValueError, match=r"'backend' is 'vmas', not one of"):
+        bad.get_env_fun(num_envs=1, continuous_actions=False, seed=0, device="cpu")
+
+
 def _task_env(**config: Any) -> tuple[Any, TransformedEnv]:
-    """The task and its env as BenchMARL builds it: the task's transforms on the wrapper."""
+    """The task and its env as BenchMARL builds it: the task's transforms on its env (one
+    slot of the batched backend, or the wrapped ParallelEnv)."""
     from benchmark.envs.benchmarl_task import ExplorationTask
 
     task = ExplorationTask.EXPLORATION.get_task(
@@ -289,14 +308,19 @@ def _task_env(**config: Any) -> tuple[Any, TransformedEnv]:
     return task, TransformedEnv(env, Compose(*task.get_env_transforms(env)))
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize(("fmt", "layout"), [("dict", "chw"), ("image", "hwc"),
                                              ("egocentric", "hwc")])  # fmt: skip
-def test_benchmarl_task_hands_its_models_float_leaves_they_take(fmt: str, layout: str) -> None:
+def test_benchmarl_task_hands_its_models_float_leaves_they_take(
+    fmt: str, layout: str, backend: str
+) -> None:
     """BenchMARL's MLP takes [agents, features] leaves, its CNN [agents, X, Y, C], as floats:
     the task's transforms flatten the dict (and its state) and scale hwc planes to 0 .. 1, the
-    values the plain env's (the wrapper seeded 3, then the rollout's reset: the next episode)."""
-    task, env = _task_env(observation_format=fmt, image_layout=layout)
-    first = env.rollout(3, policy=SeededPolicy(0), break_when_any_done=False)[0]
+    values the plain env's (the env seeded 3, then the rollout's reset: the next episode), on
+    both backends (the batched one's first slot)."""
+    task, env = _task_env(observation_format=fmt, image_layout=layout, backend=backend)
+    rollout = env.rollout(3, policy=SeededPolicy(0), break_when_any_done=False)
+    first = rollout[0, 0] if backend == "batched" else rollout[0]
     check_env_specs(env)
     specs = task.observation_spec(env)
     state = task.state_spec(env)["state"]

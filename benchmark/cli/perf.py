@@ -36,8 +36,20 @@ def perf_command(
         int | None,
         typer.Option(min=1, help="With --scaling: team-steps after which an episode is cut."),
     ] = None,
+    env: Annotated[
+        bool,
+        typer.Option(
+            "--env",
+            help="Instead: the training environments' speed, the ParallelEnv in every format "
+            "beside the batched env (1 and 2 threads), its SB3 and TorchRL wrappers and VMAS "
+            "(docs/env.md, 'Speed').",
+        ),
+    ] = False,
 ) -> None:
     """Measure the simulator's speed and print team-steps per second."""
+    if env:
+        stdout.print(_env_table(quick))
+        return
     if scaling:
         _scaling(out or PACKAGE_ROOT / "out" / "perf-scaling", steps, quick)
         return
@@ -101,6 +113,25 @@ def _rates_table(ds: Dataset, walk: PolicyFactory, nf: PolicyFactory, quick: boo
         f"ExplorationEnv: {env.per_second / world.per_second:.0%} of the bare simulator's "
         "team-steps/s on the same episodes and moves"
     )
+    return table
+
+
+def _env_table(quick: bool) -> Table:
+    """Team-steps per second of every training environment, measured in this one run."""
+    from benchmark.perf.batched import batched_rates
+    from benchmark.perf.collectors import collector_rates
+    from benchmark.perf.environment import format_rates
+    from benchmark.perf.vector import vector_rates
+
+    table = Table(title="mre-bench perf --env (team-steps/s, usar-v1 training draws)")
+    for column in ("measure", "team-steps", "seconds", "team-steps/s"):
+        table.add_column(column, justify="right" if column != "measure" else "left")
+    groups = (format_rates(quick), batched_rates(quick), vector_rates(quick),
+              collector_rates(quick))  # fmt: skip
+    for rate in (rate for group in groups for rate in group):
+        table.add_row(rate.label, str(rate.team_steps), f"{rate.seconds:.2f}",
+                      f"{rate.per_second:,.0f}")  # fmt: skip
+    table.caption = "random actions; the batched env's targets: 50,000 (moves), 20,000 (directions)"
     return table
 
 

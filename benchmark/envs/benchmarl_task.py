@@ -36,12 +36,15 @@ from torchrl.envs.transforms import (
 from benchmark.envs.mre_exploration_v1 import parallel_env
 
 ENV_NAME = "mre_exploration"
+
+BACKENDS = ("batched", "pettingzoo")
+"""What the task config's ``backend`` may name (default: the first)."""
 """The environment's name to BenchMARL (its folder of task configs, were there one)."""
 
 
 def _only(env: EnvBase, key: str) -> Composite:
     """The observation spec with only ``key`` left in each group (the state dropped)."""
-    spec = env.observation_spec.clone()
+    spec = env.full_observation_spec_unbatched.clone()  # BenchMARL's specs are per episode
     for group in env.group_map:
         for name in list(spec[group].keys()):
             if name != key:
@@ -54,16 +57,20 @@ def _only(env: EnvBase, key: str) -> Composite:
 
 
 def _model_inputs(env: EnvBase) -> dict[NestedKey, int]:
-    """Each observation leaf and the state, with the dimensions before its features (1, the
-    agents, for a group's leaves; 0 for the state), the action mask and infos left out."""
-    inputs: dict[NestedKey, int] = {"state": 0} if "state" in env.observation_spec else {}
+    """Each observation leaf and the state, with the dimensions before its features (the
+    batched backend's slots, then for a group's leaves the agents), the action mask and infos
+    left out."""
+    episodes = len(env.batch_size)  # the batched backend's slots come first
+    spec = env.observation_spec
+    inputs: dict[NestedKey, int] = {"state": episodes} if "state" in spec else {}
     for group in env.group_map:
-        leaves = env.observation_spec[group, "observation"]
+        leaves = spec[group, "observation"]
         if not isinstance(leaves, Composite):  # one array, not a Dict
-            inputs[(group, "observation")] = 1
+            inputs[(group, "observation")] = episodes + 1
             continue
         for key in leaves.keys(True, True):
-            inputs[(group, "observation", *((key,) if isinstance(key, str) else key))] = 1
+            path = (group, "observation", *((key,) if isinstance(key, str) else key))
+            inputs[path] = episodes + 1
     return inputs
 
 
@@ -98,7 +105,21 @@ class ExplorationTaskClass(TaskClass):
     def get_env_fun(
         self, num_envs: int, continuous_actions: bool, seed: int | None, device: Any
     ) -> Callable[[], EnvBase]:
+        """The ``batched`` backend (the default): one
+        :class:`~benchmark.envs.batched_torchrl.BatchedTorchRLEnv` of ``num_envs`` slots, which
+        BenchMARL then uses as it is (its batch size is not empty); ``pettingzoo``: one wrapped
+        ParallelEnv, which BenchMARL copies ``num_envs`` times into a Serial/ParallelEnv. Both
+        play v1's default reward unless the config names one."""
         config = copy.deepcopy(self.config)
+        backend = config.pop("backend", "batched")
+        if backend not in BACKENDS:
+            raise ValueError(f"task config 'backend' is {backend!r}, not one of {BACKENDS}")
+        if backend == "batched":
+            from benchmark.envs.batched_torchrl import make_env
+
+            if not {"reward", "w_new", "w_dist"} & set(config):
+                config["reward"] = "explore"  # what mre_exploration_v1.parallel_env defaults to
+            return lambda: make_env(num_envs, device, seed, **config)
         return lambda: PettingZooWrapper(
             parallel_env(**config),
             categorical_actions=True,
@@ -133,10 +154,10 @@ class ExplorationTaskClass(TaskClass):
         return _only(env, "info")
 
     def state_spec(self, env: EnvBase) -> Composite | None:
-        return Composite({"state": env.observation_spec["state"].clone()})
+        return Composite({"state": env.full_observation_spec_unbatched["state"].clone()})
 
     def action_spec(self, env: EnvBase) -> Composite:
-        return env.full_action_spec
+        return env.full_action_spec_unbatched
 
     def action_mask_spec(self, env: EnvBase) -> Composite | None:
         spec = _only(env, "action_mask")

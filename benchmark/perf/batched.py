@@ -28,15 +28,19 @@ def batched_rate(
     observation_format: str = "flat",
     steps: int = 300,
     repeats: int = 3,
+    threads: int = 1,
 ) -> Rate:
-    """Team-steps per second of ``steps`` batched steps of ``num_envs`` slots; the median of
-    ``repeats`` passes."""
+    """Team-steps per second of ``steps`` batched steps of ``num_envs`` slots on ``threads``
+    threads (fewer if the machine has fewer cores); the median of ``repeats`` passes."""
+    import numba
+
     from benchmark.api.protocol import MOVES
     from benchmark.api.sectors import N_DIRECTIONS
     from benchmark.envs.batched import BatchedExplorationEnv
 
+    threads = min(threads, numba.config.NUMBA_NUM_THREADS)
     env = BatchedExplorationEnv(num_envs, DATASET, observation_format=observation_format,
-                                action_format=action_format)  # fmt: skip
+                                action_format=action_format, threads=threads)  # fmt: skip
     size = N_DIRECTIONS if action_format == "directions" else len(MOVES)
     rng = np.random.default_rng(SEED)
     actions = rng.integers(0, size, size=(steps, num_envs, env.n_robots))
@@ -46,7 +50,8 @@ def batched_rate(
     for _ in range(repeats):
         env.reset(seed=SEED)
         times.append(_play(env, actions))
-    label = f"BatchedExplorationEnv.step, K={num_envs}, {observation_format} + {action_format}"
+    label = (f"BatchedExplorationEnv.step, K={num_envs}, {observation_format} + {action_format}, "
+             f"{threads} thread{'s' if threads > 1 else ''}")  # fmt: skip
     return Rate(label, num_envs, steps * num_envs, statistics.median(times))
 
 
@@ -59,12 +64,13 @@ def _play(env: object, actions: np.ndarray) -> float:
 
 
 def batched_rates(quick: bool = False) -> list[Rate]:
-    """The batched env with moves and directions at each of :data:`SLOTS` (the first only, one
-    short pass, with ``quick``)."""
+    """The batched env with moves and directions at each of :data:`SLOTS`, on one thread and on
+    two (the first K only, one short pass, with ``quick``)."""
     slots = SLOTS[:1] if quick else SLOTS
     steps, repeats = (60, 1) if quick else (300, 3)
     return [
-        batched_rate(k, action_format, steps=steps, repeats=repeats)
+        batched_rate(k, action_format, steps=steps, repeats=repeats, threads=threads)
         for action_format in ("moves", "directions")
         for k in slots
+        for threads in (1, 2)
     ]
