@@ -2,9 +2,9 @@
 
 Built on the simulator and the datasets (and the renderer, for ``render()``); used by learned
 methods (``benchmark.dme_drl`` trains on it) and by anyone training with their own library.
-Never imported by the harness or scoring. ``mre_exploration_v2`` is the current versioned module
-with PettingZoo's ``parallel_env()`` and ``env()``, also importable from here; ``mre_exploration_v1``
-keeps v1's default reward (``docs/env.md``).
+Never imported by the harness or scoring. ``mre_exploration_v2`` is the current versioned
+module with PettingZoo's ``parallel_env()`` and ``env()``, also importable from here;
+``mre_exploration_v1`` keeps v1's default reward (``docs/env.md``).
 """
 
 from benchmark.envs import mre_exploration_v1, mre_exploration_v2

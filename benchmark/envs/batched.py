@@ -40,6 +40,13 @@ _OPEN_NONE = np.iinfo(np.int64).max
 """A sector's key where it holds no reachable frontier (the search's UNREACHABLE)."""
 
 
+def max_threads() -> int:
+    """The most threads numba may run (``NUMBA_NUM_THREADS``; the machine's cores by default)."""
+    import numba
+
+    return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+
+
 @dataclass
 class FinalStep:
     """What the slots whose episode ended in the last step saw last, before their reset."""
@@ -79,10 +86,10 @@ class BatchedExplorationEnv:
         if threads > 1:
             import numba
 
-            if threads > numba.config.NUMBA_NUM_THREADS:
+            if threads > max_threads():
                 raise ValueError(
-                    f"threads={threads}, but numba has {numba.config.NUMBA_NUM_THREADS} "
-                    "(NUMBA_NUM_THREADS, the machine's cores by default)"
+                    f"threads={threads}, but numba has {max_threads()} (NUMBA_NUM_THREADS, the "
+                    "machine's cores by default)"
                 )
             numba.set_num_threads(threads)
         if env_kwargs.get("render_mode") is not None:

@@ -26,7 +26,7 @@ def parallel_env(**kwargs: Any) -> ExplorationEnv:
     if not {"reward", "w_new", "w_dist"} & set(kwargs):
         kwargs["reward"] = "explore"
     env = ExplorationEnv(**kwargs)
-    env.metadata = metadata
+    env.metadata = metadata  # type: ignore[misc]  # its own name, on this instance only
     return env
 
 

@@ -32,13 +32,11 @@ def batched_rate(
 ) -> Rate:
     """Team-steps per second of ``steps`` batched steps of ``num_envs`` slots on ``threads``
     threads (fewer if the machine has fewer cores); the median of ``repeats`` passes."""
-    import numba
-
     from benchmark.api.protocol import MOVES
     from benchmark.api.sectors import N_DIRECTIONS
-    from benchmark.envs.batched import BatchedExplorationEnv
+    from benchmark.envs.batched import BatchedExplorationEnv, max_threads
 
-    threads = min(threads, numba.config.NUMBA_NUM_THREADS)
+    threads = min(threads, max_threads())
     env = BatchedExplorationEnv(num_envs, DATASET, observation_format=observation_format,
                                 action_format=action_format, threads=threads)  # fmt: skip
     size = N_DIRECTIONS if action_format == "directions" else len(MOVES)
