@@ -178,3 +178,28 @@ def test_the_radius_sets_the_image_and_bad_radii_are_refused_by_name() -> None:
         ValueError, match="egocentric_radius applies to observation_format 'egocentric', not 'flat'"
     ):
         ExplorationEnv("usar-v1", observation_format="flat", egocentric_radius=8)
+
+
+def test_one_egocentric_env_plays_maps_of_every_size_in_one_space() -> None:
+    """large-v1 mixes 100x100 and 200x200 maps: only a format whose spaces fit every size
+    takes it, and its observations of both lie in the space usar-v1's have too."""
+    from benchmark.envs.batched import BatchedExplorationEnv
+
+    env = ExplorationEnv("large-v1", observation_format="egocentric", max_cycles=3)
+    small = ExplorationEnv("usar-v1", observation_format="egocentric")
+    space = env.observation_space("robot_0")
+    assert space == small.observation_space("robot_0")
+    assert env.state_space == small.state_space
+    shapes = set()
+    for index in range(env.ds.split_size("train")):
+        obs, _ = env.reset(seed=index, options={"map": index})
+        shapes.add(env.shape)
+        assert all(space.contains(o) for o in obs.values())
+        obs, *_ = env.step(dict.fromkeys(env.agents, 1))
+        assert all(space.contains(o) for o in obs.values())
+        assert env.state() in env.state_space
+    assert len(shapes) > 1
+    with pytest.raises(DatasetError, match=r"needs maps of one shape in observation_format 'flat'"):
+        ExplorationEnv("large-v1", observation_format="flat")
+    with pytest.raises(DatasetError, match=r"BatchedExplorationEnv needs maps of one shape"):
+        BatchedExplorationEnv(2, "large-v1", observation_format="egocentric")

@@ -137,6 +137,9 @@ class ObservationFormat:
     state: Callable[[TeamBatch, str], np.ndarray]
     layouts: tuple[str, ...] = ("chw",)
     """The image layouts it takes."""
+    any_size: bool = False
+    """Its spaces are the same whatever the maps' size, so one environment may draw maps of
+    several shapes (a dataset such as large-v1)."""
 
 
 def _image_state_space(s: Sizes) -> spaces.Box:
@@ -156,6 +159,7 @@ def egocentric_format(radius: int) -> ObservationFormat:
         lambda s: egocentric.state_space(s.n_robots, s.image_layout, radius),
         lambda batch, layout: egocentric.state(batch, layout, radius),
         IMAGE_LAYOUTS,
+        any_size=True,
     )
 
 

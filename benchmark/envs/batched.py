@@ -99,6 +99,13 @@ class BatchedExplorationEnv:
         # One ParallelEnv, never stepped, checks the keywords and holds the spaces, formats and
         # reward both envs share.
         self.template = t = ExplorationEnv(dataset, split, conditions, **env_kwargs)
+        try:
+            t.ds.manifest.generator.shape  # noqa: B018  (raises for maps of several shapes)
+        except DatasetError as exc:  # the slots' arrays have one shape
+            raise DatasetError(
+                f"{t.ds.id}: BatchedExplorationEnv needs maps of one shape, but {exc}; "
+                "play it in ExplorationEnv with observation_format='egocentric'"
+            ) from None
         self._format, self.image_layout = t._format, t.image_layout
         self.ds, self.split, self.rules, self.shape = t.ds, split, t.ds.rules, t.shape
         self.num_envs = k = int(num_envs)

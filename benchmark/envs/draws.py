@@ -39,6 +39,8 @@ def draw_key(
     else:
         condition = int(rng.choice(condition_indices))
     corners = list(ds.manifest.start_corners)
-    start = corners.index(options["start"]) if "start" in options else int(rng.integers(4))
+    start = (
+        corners.index(options["start"]) if "start" in options else int(rng.integers(len(corners)))
+    )
     replicate = int(options.get("replicate", FRESH_REPLICATES + rng.integers(1 << 30)))
     return EpisodeKey(split, map_index, condition, start, replicate)

@@ -121,13 +121,7 @@ class ExplorationEnv(ParallelEnv):
         """The step of the last directions played and the sector each took (-1: none)."""
         self.possible_agents = [agent_name(i) for i in range(rules.n_robots)]
         self.agents: list[str] = []
-        try:
-            h, w = self.ds.manifest.generator.shape
-        except DatasetError as exc:  # a PettingZoo env's observation spaces have one shape
-            raise DatasetError(
-                f"{self.ds.manifest.id}: ExplorationEnv needs maps of one shape, but {exc}"
-            ) from None
-        self._shape = (h, w)
+        h, w = self._shape = self._maps_shape()
         self._make_spaces()
         self._np_random: np.random.Generator | None = None
         self._np_random_seed: int | None = None
@@ -166,9 +160,24 @@ class ExplorationEnv(ParallelEnv):
         self._masks = np.zeros((0, N_DIRECTIONS), dtype=np.int8)
         """Each robot's target and mask per direction this step (``directions`` only)."""
 
+    def _maps_shape(self) -> tuple[int, int]:
+        """The maps' one shape; with a format whose spaces fit every size, the first map's of
+        the split (each episode then has its own)."""
+        try:
+            h, w = self.ds.manifest.generator.shape
+        except DatasetError as exc:  # a PettingZoo env's observation spaces have one shape
+            if not self._format.any_size:
+                raise DatasetError(
+                    f"{self.ds.manifest.id}: ExplorationEnv needs maps of one shape in "
+                    f"observation_format {self.observation_format!r}, but {exc} (the "
+                    "'egocentric' format takes maps of every size)"
+                ) from None
+            h, w = self.ds.map(self.split, 0).shape
+        return int(h), int(w)
+
     @property
     def shape(self) -> tuple[int, int]:
-        """The maps' height and width."""
+        """The maps' height and width (this episode's, where the dataset's maps differ)."""
         return self._shape
 
     # ------------------------------------------------------------------------------ spaces
@@ -234,6 +243,7 @@ class ExplorationEnv(ParallelEnv):
             self._np_random_seed = int(seed) if isinstance(seed, int | np.integer) else -1
         self.key = draw_key(self.np_random, self.ds, self.split, self.condition_indices, options)
         spec = self.spec = self.ds.episode(self.key, fresh=True)
+        self._shape = (int(spec.grid.shape[0]), int(spec.grid.shape[1]))
         self._world = World(spec.grid, spec.starts, spec.rules, spec.schedule(), spec.sight)
         self._explorable = explorable_mask(spec.grid)
         self.agents = list(self.possible_agents)
