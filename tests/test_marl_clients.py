@@ -426,7 +426,8 @@ def _sb3_vec(dataset: Any) -> Any:
 @pytest.mark.slow
 def test_sb3_cnn_policy_learns_on_egocentric_and_plays_another_tracks_maps() -> None:
     """PPO's CnnPolicy (NatureCNN, 36 px at least: egocentric is 37) learns a few steps on
-    usar-v1's 20x20 maps, then the same network acts on floorplan-v1's 40x40 ones."""
+    usar-v1's 20x20 maps, then the same network acts on floorplan-v1's 40x40 ones and on
+    large-v1's 100x100 and 200x200 ones."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.torch_layers import NatureCNN
     from stable_baselines3.common.utils import set_random_seed
@@ -441,10 +442,12 @@ def test_sb3_cnn_policy_learns_on_egocentric_and_plays_another_tracks_maps() -> 
     model.learn(total_timesteps=48)
     after = list(model.policy.parameters())
     assert any(not torch.equal(b, a) for b, a in zip(before, after, strict=True))
-    other = _sb3_vec(load_dataset("floorplan-v1"))
-    assert other.observation_space == train.observation_space
-    obs = other.reset()
-    actions, _ = model.predict(obs, deterministic=True)
-    assert actions.shape == (3,) and all(0 <= a < 9 for a in actions)
+    for track in ("floorplan-v1", "large-v1"):  # 40x40; 100x100 and 200x200 in one env
+        other = _sb3_vec(load_dataset(track))
+        assert other.observation_space == train.observation_space
+        obs = other.reset()
+        actions, _ = model.predict(obs, deterministic=True)
+        assert actions.shape == (3,) and all(0 <= a < 9 for a in actions)
+        other.step(actions)
+        other.close()
     train.close()
-    other.close()
