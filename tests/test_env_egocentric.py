@@ -140,26 +140,15 @@ def test_every_plane_is_its_definition_on_real_maps_of_every_size(
 
 
 def test_every_track_gives_the_same_observation_and_state_spaces() -> None:
-    """One network for every track: the environment's spaces are the same on every dataset
-    whose maps share a shape; large-v1's (100x100 and 200x200), which the environment
-    refuses (its dataset has two shapes), encode into the same space."""
+    """One network for every track: the environment's spaces are the same on every dataset,
+    large-v1's (100x100 and 200x200 maps in one environment) included."""
     spaces = {}
     for name in list_datasets():
-        try:
-            env = ExplorationEnv(name, observation_format="egocentric", image_layout="hwc")
-        except DatasetError as exc:
-            assert "needs maps of one shape" in str(exc)
-            ds = load_dataset(name)
-            for index in range(ds.split_size("train")):
-                team = _world_team(name, index, steps=3, seed=0)
-                image = egocentric.encode(team, "hwc")[0]
-                assert all(egocentric.space("hwc").contains(robot) for robot in image)
-                assert egocentric.state_space(3, "hwc").contains(egocentric.state(team, "hwc")[0])
-            continue
+        env = ExplorationEnv(name, observation_format="egocentric", image_layout="hwc")
         obs, _ = env.reset(seed=0)
         assert env.observation_space("robot_0").contains(obs["robot_0"])
         spaces[name] = (env.observation_space("robot_0"), env.state_space)
-    assert len(spaces) >= 4 and "large-v1" not in spaces
+    assert len(spaces) >= 5 and "large-v1" in spaces
     assert all(pair == (egocentric.space("hwc"), egocentric.state_space(3, "hwc"))
                for pair in spaces.values())  # fmt: skip
     assert spaces["usar-v1"][0].shape == (SIDE, SIDE, len(EGOCENTRIC_CHANNELS))
