@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from env_comparisons import assert_same
 
 from benchmark.envs.arrays import FORMATS
 from benchmark.envs.batched import BatchedExplorationEnv
@@ -25,16 +26,6 @@ def _row(obs: Any, k: int, i: int) -> Any:
     if isinstance(obs, dict):
         return {key: _row(value, k, i) for key, value in obs.items()}
     return obs[k, i]
-
-
-def _assert_same(batched: Any, plain: Any, where: str) -> None:
-    if isinstance(plain, dict):
-        assert set(batched) == set(plain), where
-        for key in plain:
-            _assert_same(batched[key], plain[key], f"{where}/{key}")
-        return
-    a, b = np.asarray(batched), np.asarray(plain)
-    assert a.shape == b.shape and np.array_equal(a, b), where
 
 
 def _actions(rng: np.random.Generator, directions: bool) -> np.ndarray:
@@ -56,10 +47,10 @@ def test_slots_play_what_seeded_parallel_envs_play(fmt: str, action_format: str)
     rng = np.random.default_rng(1)
     ends = 0
     for t in range(2 * CYCLES + 5):
-        _assert_same(batched.state(), np.stack([env.state() for env in plain]), f"state {t}")
+        assert_same(batched.state(), np.stack([env.state() for env in plain]), f"state {t}")
         for k in range(K):
             for i, agent in enumerate(agents):
-                _assert_same(_row(obs_b, k, i), obs_p[k][agent], f"step {t} slot {k} {agent}")
+                assert_same(_row(obs_b, k, i), obs_p[k][agent], f"step {t} slot {k} {agent}")
         actions = _actions(rng, action_format == "directions")
         obs_b, rewards, terminated, truncated, info_b = batched.step(actions)
         for k, env in enumerate(plain):
@@ -68,14 +59,14 @@ def test_slots_play_what_seeded_parallel_envs_play(fmt: str, action_format: str)
                 assert rewards[k, i] == r[agent], (t, k, agent)
                 assert terminated[k] == te[agent] and truncated[k] == tr[agent], (t, k)
                 for key, value in info[agent].items():
-                    _assert_same(info_b[key][k, i], value, f"info {key} step {t} slot {k}")
+                    assert_same(info_b[key][k, i], value, f"info {key} step {t} slot {k}")
             if not env.agents:  # the batched slot was reset in the same step
                 ends += 1
                 final = batched.final
                 assert final is not None and k in final.slots.tolist()
                 row = final.slots.tolist().index(k)
                 for i, agent in enumerate(agents):
-                    _assert_same(_row(final.observations, row, i), o[agent], f"final {t} {k}")
+                    assert_same(_row(final.observations, row, i), o[agent], f"final {t} {k}")
                 o, _ = env.reset()
             obs_p[k] = o
     assert ends >= 2 * K

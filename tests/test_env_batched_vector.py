@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 import supersuit as ss
+from env_comparisons import assert_same
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
@@ -26,16 +27,6 @@ CYCLES = 12
 STEPS = 2 * CYCLES + 3
 """Every slot crosses two ends and resets."""
 SEED = 30
-
-
-def _same(ours: Any, theirs: Any, where: str) -> None:
-    if isinstance(theirs, dict):
-        assert set(ours) == set(theirs), where
-        for key in theirs:
-            _same(ours[key], theirs[key], f"{where}/{key}")
-        return
-    a, b = np.asarray(ours), np.asarray(theirs)
-    assert a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b), where
 
 
 def _actions(rng: np.random.Generator, obs: Any, directions: bool) -> np.ndarray:
@@ -76,7 +67,7 @@ def test_rows_are_supersuits_concat_of_seeded_parallel_envs(fmt: str, action_for
     ss_obs, ss_infos = theirs.reset(seed=SEED)
     for k, env in enumerate(plain):
         env.reset(seed=SEED + k)
-    _same(obs, ss_obs, "reset")
+    assert_same(obs, ss_obs, "reset")
     assert all(ours.single_observation_space.contains(row_of(obs, r)) for r in range(K * N))
     rng = np.random.default_rng(4)
     ends = np.zeros(K * N, dtype=int)
@@ -85,37 +76,37 @@ def test_rows_are_supersuits_concat_of_seeded_parallel_envs(fmt: str, action_for
         obs, rewards, terminated, truncated, infos = ours.step(actions)
         ss_obs, ss_rew, ss_term, ss_trunc, ss_infos = theirs.step(actions)
         steps = _plain_step(plain, actions)
-        _same(obs, ss_obs, f"step {t}")  # an ended row: its next episode's first
+        assert_same(obs, ss_obs, f"step {t}")  # an ended row: its next episode's first
         assert rewards.dtype == np.float64 and np.array_equal(rewards.astype(np.float32), ss_rew)
         exact = [s[1][a] for s in steps for a in agents]
         assert rewards.tolist() == exact, t
-        _same(terminated, ss_term.astype(bool), f"terminated {t}")
-        _same(truncated, ss_trunc.astype(bool), f"truncated {t}")
+        assert_same(terminated, ss_term.astype(bool), f"terminated {t}")
+        assert_same(truncated, ss_trunc.astype(bool), f"truncated {t}")
         ended = terminated | truncated
         for r, info in enumerate(ss_infos):  # SuperSuit's: the new episode's, where one ended
             assert ended[r] == ("terminal_observation" in info), (t, r)
             for key, value in info.items():
                 if key == "terminal_observation":
-                    _same(infos["final_obs"][r], value, f"final obs step {t} row {r}")
+                    assert_same(infos["final_obs"][r], value, f"final obs step {t} row {r}")
                 else:
                     assert infos[f"_{key}"][r], (t, r, key)
-                    _same(infos[key][r], np.asarray(value), f"info {key} step {t} row {r}")
+                    assert_same(infos[key][r], np.asarray(value), f"info {key} step {t} row {r}")
         if not ended.any():
             assert "final_obs" not in infos and "final_info" not in infos, t
             continue
         ends += ended
-        _same(infos["_final_obs"], ended, f"final obs mask {t}")
+        assert_same(infos["_final_obs"], ended, f"final obs mask {t}")
         assert all(infos["final_obs"][r] is None for r in np.flatnonzero(~ended))
         final_info = infos["final_info"]
         for r in np.flatnonzero(ended):  # the episode's last infos, which SuperSuit drops
             last = steps[r // N][4][agents[r % N]]
             for key, value in last.items():
                 assert final_info[f"_{key}"][r], (t, r, key)
-                _same(final_info[key][r], np.asarray(value), f"final {key} step {t} row {r}")
+                assert_same(final_info[key][r], np.asarray(value), f"final {key} step {t} row {r}")
         assert not any(final_info[f"_{key}"][~ended].any() for key in last), t
     assert (ends == 2).all(), ends
     # An unseeded reset goes on drawing from each slot's generator, as SuperSuit's copies do.
-    _same(ours.reset()[0], theirs.reset()[0], "unseeded reset")
+    assert_same(ours.reset()[0], theirs.reset()[0], "unseeded reset")
 
 
 def test_vector_env_declares_its_rows_spaces_and_same_step_autoreset() -> None:
@@ -166,8 +157,8 @@ def test_sb3_rows_are_the_plain_envs_in_dummy_vec_envs_terms(fmt: str, action_fo
     resets = [env.reset(seed=SEED + k) for k, env in enumerate(plain)]
     for r in range(K * N):
         k, a = r // N, agents[r % N]
-        _same(row_of(obs, r), resets[k][0][a], f"reset row {r}")
-        _same(venv.reset_infos[r], resets[k][1][a], f"reset info row {r}")
+        assert_same(row_of(obs, r), resets[k][0][a], f"reset row {r}")
+        assert_same(venv.reset_infos[r], resets[k][1][a], f"reset info row {r}")
     rng = np.random.default_rng(5)
     done_rows = 0
     for t in range(STEPS):
@@ -182,14 +173,14 @@ def test_sb3_rows_are_the_plain_envs_in_dummy_vec_envs_terms(fmt: str, action_fo
             info = dict(infos[r])
             assert info.pop("TimeLimit.truncated") == (plain_trunc[a] and not plain_term[a])
             if fresh is None:
-                _same(row_of(obs, r), plain_obs[a], f"step {t} row {r}")
+                assert_same(row_of(obs, r), plain_obs[a], f"step {t} row {r}")
                 assert "terminal_observation" not in info
             else:
                 done_rows += 1
-                _same(info.pop("terminal_observation"), plain_obs[a], f"last obs {t} row {r}")
-                _same(row_of(obs, r), fresh[0][a], f"next episode's first {t} row {r}")
-                _same(venv.reset_infos[r], fresh[1][a], f"reset info {t} row {r}")
-            _same(info, plain_info[a], f"info step {t} row {r}")
+                assert_same(info.pop("terminal_observation"), plain_obs[a], f"last obs {t} row {r}")
+                assert_same(row_of(obs, r), fresh[0][a], f"next episode's first {t} row {r}")
+                assert_same(venv.reset_infos[r], fresh[1][a], f"reset info {t} row {r}")
+            assert_same(info, plain_info[a], f"info step {t} row {r}")
     assert done_rows == 2 * K * N
 
 

@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit, prange
 
 from benchmark.api import search
-from benchmark.api.sectors import N_DIRECTIONS
+from benchmark.envs.directions import sector_keys
 from benchmark.sim import kernels
 from benchmark.sim.maps import UNKNOWN
 
@@ -116,22 +116,7 @@ def _count_one(k, maps, explorable, before, after, distances, own_known, own_exp
 
 @njit(cache=True)
 def _best_one(k, i, maps, h, w, pos, table, best):
-    cells = h * w
-    for d in range(N_DIRECTIONS):
-        best[k, i, d] = search.UNREACHABLE
-    local = maps[k, i]
-    r0, c0 = pos[k, i, 0], pos[k, i, 1]
-    source = r0 * w + c0
-    cost = search.distance_field(local, h, w, source, -1)
-    for cell in range(cells):
-        if cell == source or cost[cell] == search.UNREACHABLE:
-            continue
-        if not search.is_frontier(local, h, w, cell):
-            continue
-        d = table[cell // w - r0 + h - 1, cell % w - c0 + w - 1]
-        key = cost[cell] * cells + cell
-        if key < best[k, i, d]:
-            best[k, i, d] = key
+    sector_keys(maps[k, i], h, w, pos[k, i, 0] * w + pos[k, i, 1], table, best[k, i])
 
 
 # The drivers: one loop over the active slots, serial or one slot per thread. Two functions,

@@ -102,22 +102,30 @@ def _sector_keys(maps: np.ndarray, positions: np.ndarray) -> np.ndarray:
 def _best_keys(maps, h, w, sources, table):
     """int64[N, 8]: per robot and sector, the least ``cost * H * W + cell`` over its reachable
     frontier cells but its own (UNREACHABLE where the sector has none)."""
-    n, cells = maps.shape[0], h * w
-    best = np.full((n, N_DIRECTIONS), search.UNREACHABLE, dtype=np.int64)
-    for i in range(n):
-        local, source = maps[i], sources[i]
-        r0, c0 = source // w, source % w
-        cost = search.distance_field(local, h, w, source, -1)
-        for cell in range(cells):
-            if cell == source or cost[cell] == search.UNREACHABLE:
-                continue
-            if not search.is_frontier(local, h, w, cell):
-                continue
-            k = table[cell // w - r0 + h - 1, cell % w - c0 + w - 1]
-            key = cost[cell] * cells + cell
-            if key < best[i, k]:
-                best[i, k] = key
+    best = np.empty((maps.shape[0], N_DIRECTIONS), dtype=np.int64)
+    for i in range(maps.shape[0]):
+        sector_keys(maps[i], h, w, sources[i], table, best[i])
     return best
+
+
+@njit(cache=True)
+def sector_keys(local, h, w, source, table, out):
+    """One robot's row of :func:`_best_keys`, into ``out`` (int64[8]): its flat map ``local``,
+    its cell ``source``; the batched env's kernels call it too."""
+    cells = h * w
+    for k in range(N_DIRECTIONS):
+        out[k] = search.UNREACHABLE
+    r0, c0 = source // w, source % w
+    cost = search.distance_field(local, h, w, source, -1)
+    for cell in range(cells):
+        if cell == source or cost[cell] == search.UNREACHABLE:
+            continue
+        if not search.is_frontier(local, h, w, cell):
+            continue
+        k = table[cell // w - r0 + h - 1, cell % w - c0 + w - 1]
+        key = cost[cell] * cells + cell
+        if key < out[k]:
+            out[k] = key
 
 
 @cache

@@ -43,17 +43,18 @@ def batched_rate(
     rng = np.random.default_rng(SEED)
     actions = rng.integers(0, size, size=(steps, num_envs, env.n_robots))
     env.reset(seed=SEED)
-    _play(env, actions[: min(steps, 20)])  # loads the compiled code
+    timed_steps(env, actions[: min(steps, 20)])  # loads the compiled code
     times = []
     for _ in range(repeats):
         env.reset(seed=SEED)
-        times.append(_play(env, actions))
+        times.append(timed_steps(env, actions))
     label = (f"BatchedExplorationEnv.step, K={num_envs}, {observation_format} + {action_format}, "
              f"{threads} thread{'s' if threads > 1 else ''}")  # fmt: skip
     return Rate(label, num_envs, steps * num_envs, statistics.median(times))
 
 
-def _play(env: object, actions: np.ndarray) -> float:
+def timed_steps(env: object, actions: np.ndarray) -> float:
+    """Seconds of ``env.step(row)`` for every row of ``actions``, in order."""
     step = env.step  # type: ignore[attr-defined]
     start = time.perf_counter()
     for row in actions:

@@ -14,10 +14,10 @@ timed steps, as in training. Needs the ``marl`` extra (SuperSuit, SB3).
 from __future__ import annotations
 
 import statistics
-import time
 
 import numpy as np
 
+from benchmark.perf.batched import timed_steps
 from benchmark.perf.simulator import Rate
 
 DATASET = "usar-v1"
@@ -39,12 +39,12 @@ def sb3_vector_rate(num_envs: int = SLOTS, steps: int = 150, repeats: int = 3) -
     actions = _moves(steps, venv.num_envs)
     venv.seed(SEED)
     venv.reset()
-    _play(venv, actions[:10])
+    timed_steps(venv, actions[:10])
     times = []
     for _ in range(repeats):
         venv.seed(SEED)
         venv.reset()
-        times.append(_play(venv, actions))
+        times.append(timed_steps(venv, actions))
     label = f"SB3VecEnv(AgentVectorEnv(BatchedExplorationEnv)).step, K={num_envs}, flat"
     return Rate(label, num_envs, steps * num_envs, statistics.median(times))
 
@@ -61,11 +61,11 @@ def supersuit_rate(num_envs: int = SLOTS, steps: int = 150, repeats: int = 3) ->
     )
     actions = _moves(steps, vec.num_envs)
     vec.venv.reset(seed=SEED)  # SuperSuit's SB3 wrapper passes no seed on
-    _play(vec, actions[:10])
+    timed_steps(vec, actions[:10])
     times = []
     for _ in range(repeats):
         vec.venv.reset(seed=SEED)
-        times.append(_play(vec, actions))
+        times.append(timed_steps(vec, actions))
     label = f"SuperSuit concat_vec_envs_v1 of {num_envs} ExplorationEnvs (SB3), flat"
     return Rate(label, num_envs, steps * num_envs, statistics.median(times))
 
@@ -81,11 +81,3 @@ def _moves(steps: int, rows: int) -> np.ndarray:
     from benchmark.api.protocol import MOVES
 
     return np.random.default_rng(SEED).integers(0, len(MOVES), size=(steps, rows))
-
-
-def _play(venv: object, actions: np.ndarray) -> float:
-    step = venv.step  # type: ignore[attr-defined]
-    start = time.perf_counter()
-    for row in actions:
-        step(row)
-    return time.perf_counter() - start
