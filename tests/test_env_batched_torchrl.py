@@ -15,23 +15,27 @@ from torchrl.envs.utils import check_env_specs
 from benchmark.dataset import load_dataset
 from benchmark.envs import ExplorationEnv
 from benchmark.envs.batched_torchrl import GROUP, BatchedTorchRLEnv, make_env
-from benchmark.perf.collectors import collector_rate
+from benchmark.perf.collectors import FAST, collector_rate, torch_threads
 
 DS = load_dataset("usar-v1")
 CYCLES = 20  # short episodes: a rollout of 45 steps ends two in every slot
 FORMATS = [(f, a) for f in ("dict", "image", "flat") for a in ("moves", "directions")]
 
 
-def _batched(k: int, seed: int, fmt: str, action_format: str) -> BatchedTorchRLEnv:
+def _batched(
+    k: int, seed: int, fmt: str, action_format: str, return_state: bool = True
+) -> BatchedTorchRLEnv:
     return BatchedTorchRLEnv(
         k, seed=seed, dataset=DS, max_cycles=CYCLES, observation_format=fmt,
-        action_format=action_format,
+        action_format=action_format, return_state=return_state,
     )  # fmt: skip
 
 
-def _wrapped(seed: int, fmt: str, action_format: str) -> PettingZooWrapper:
+def _wrapped(
+    seed: int, fmt: str, action_format: str, return_state: bool = True
+) -> PettingZooWrapper:
     env = ExplorationEnv(DS, max_cycles=CYCLES, observation_format=fmt, action_format=action_format)
-    return PettingZooWrapper(env, categorical_actions=True, return_state=True, seed=seed)
+    return PettingZooWrapper(env, categorical_actions=True, return_state=return_state, seed=seed)
 
 
 class SeededPolicy:
@@ -149,6 +153,60 @@ def test_a_sync_data_collector_runs_it_with_its_random_policy(action_format: str
     assert not torch.equal(obs[:, 1:][~went_on], after[:, :-1][~went_on])  # new episodes
 
 
+@pytest.mark.parametrize(("fmt", "action_format"), [("flat", "directions"), ("dict", "moves")])
+def test_without_the_state_a_rollout_is_the_wrapped_envs_without_it(
+    fmt: str, action_format: str
+) -> None:
+    """``return_state=False`` as PettingZooWrapper's: no ``state`` in the specs or the data,
+    every other key as before, step for step, across episode ends."""
+    check_env_specs(_batched(2, 5, fmt, action_format, return_state=False))
+    env = _batched(2, 5, fmt, action_format, return_state=False)
+    assert "state" not in env.observation_spec
+    ours = env.rollout(45, policy=SeededPolicy(0), break_when_any_done=False)
+    assert "state" not in ours and "state" not in ours["next"]
+    for k in range(2):
+        one = _wrapped(5 + k, fmt, action_format, return_state=False)
+        theirs = one.rollout(45, policy=Replay(ours[k][GROUP, "action"]), break_when_any_done=False)
+        _assert_same(ours[k], theirs, f"slot {k}")
+    with_state = _batched(2, 5, fmt, action_format).rollout(
+        45, policy=SeededPolicy(0), break_when_any_done=False
+    )
+    assert (with_state.exclude("state", ("next", "state")) == ours).all()
+    with pytest.raises(ValueError, match="return_state must be True or False, got 'no'"):
+        BatchedTorchRLEnv(2, dataset=DS, return_state="no")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("action_format", ["moves", "directions"])
+def test_outputs_are_tensordicts_of_the_specs_shapes_and_device_and_keep_their_values(
+    action_format: str,
+) -> None:
+    """The step builds its tensordicts unchecked, from views of the batched env's arrays: each
+    level has the batch size and device of its spec (a reset, a step, the episode's first
+    observations a partial reset hands out), and what one step handed out is not overwritten
+    by the next ones (the arrays are fresh every step)."""
+    env = _batched(3, 2, "dict", action_format)
+    spec, cpu = env.full_observation_spec, torch.device("cpu")
+
+    def check(td: TensorDictBase) -> None:
+        assert td.batch_size == (3,) and td.device == cpu
+        assert td[GROUP].batch_size == spec[GROUP].shape == (3, 3) and td[GROUP].device == cpu
+        observation = td[GROUP, "observation"]
+        assert observation.batch_size == (3, 3) and observation.device == cpu
+        assert td[GROUP, "info"].batch_size == (3, 3)
+
+    td, kept = env.reset(), []
+    check(td)
+    policy = SeededPolicy(1)
+    for _ in range(CYCLES):
+        out, td = env.step_and_maybe_reset(policy(td))
+        check(out["next"])
+        check(td)
+        kept.append((out, out.clone()))
+    assert bool(out["next", "done"].all())  # the last step ended every episode: td is a reset
+    for out, copy in kept:
+        assert (out == copy).all()
+
+
 def test_set_seed_reseeds_every_slot_as_the_constructor_does() -> None:
     env = _batched(2, 0, "flat", "moves")
     env.set_seed(3)
@@ -179,9 +237,25 @@ def test_make_env_builds_the_batched_env_from_a_task_config() -> None:
 def test_the_collector_rate_counts_a_frame_a_team_step_and_the_episode_ends() -> None:
     """After one untimed batch of 10 steps, 4 batches of 10: steps 11 to 50 of each slot, whose
     episodes end at steps 20 and 40."""
-    rate = collector_rate("batched", lambda: _batched(3, 0, "flat", "moves"), 3 * 10, batches=4)
-    assert (rate.team_steps, rate.episodes) == (3 * 40, 3 * 2)
-    assert rate.seconds > 0
+    for settings in ({}, FAST):
+        rate = collector_rate(
+            "batched", lambda: _batched(3, 0, "flat", "moves"), 3 * 10, batches=4, **settings
+        )
+        assert (rate.team_steps, rate.episodes) == (3 * 40, 3 * 2)
+        assert rate.seconds > 0
+
+
+def test_torch_threads_sets_the_count_inside_and_restores_it_after() -> None:
+    before = torch.get_num_threads()
+    with torch_threads(1):
+        assert torch.get_num_threads() == 1
+    with pytest.raises(RuntimeError, match="inside"), torch_threads(None):
+        torch.set_num_threads(1)
+        raise RuntimeError("inside")
+    assert torch.get_num_threads() == before
+    refused = pytest.raises(ValueError, match="threads must be a positive number of threads, got 0")
+    with refused, torch_threads(0):
+        pass
 
 
 def test_rand_action_keeps_to_the_mask_and_lets_a_robot_with_none_open_take_any() -> None:

@@ -6,7 +6,8 @@ categorical_actions=True, return_state=True)`` lays out one
 ``"robot"`` holds ``observation`` (a tensordict for ``dict``, and ``{"observation": ...}`` for
 the array formats with ``directions``), ``action`` (int64, one of n), ``reward``, ``done``,
 ``terminated``, ``truncated``, ``info`` and, with ``directions``, ``action_mask`` (bool); the
-root holds ``state`` and the team's ``done``, ``terminated``, ``truncated``. Its specs are made by
+root holds ``state`` (unless ``return_state=False``, as the wrapper's own keyword leaves it out)
+and the team's ``done``, ``terminated``, ``truncated``. Its specs are made by
 the same TorchRL function from the same per-agent spaces, so code written for the wrapped
 ParallelEnv (BenchMARL's MAPPO, ``docs/recipes/``) takes this one with only the batch size
 changed, and slot k seeded ``s + k`` plays step for step what a wrapped env seeded ``s + k``
@@ -45,13 +46,22 @@ def _spec(space: Any, device: Any, categorical: bool = False) -> Any:
         )  # fmt: skip
 
 
-def _tensor(value: np.ndarray, spec: Any) -> torch.Tensor:
-    """``value`` as ``spec``'s tensor: a view of the array where the dtypes agree (one-hot for a
-    ``Discrete`` inside a ``Dict``, as the spec's ``encode`` makes it)."""
+def _tensor(value: np.ndarray, dtype: torch.dtype, classes: int = 0) -> torch.Tensor:
+    """``value`` as a tensor of ``dtype``: a view of the array where the dtypes agree (the batched
+    env hands out fresh arrays every step), one-hot of ``classes`` for a ``Discrete`` inside a
+    ``Dict``, as the spec's ``encode`` makes it."""
     tensor = torch.from_numpy(np.ascontiguousarray(value))
-    if isinstance(spec, OneHot):
-        return torch.nn.functional.one_hot(tensor.long(), spec.space.n).to(spec.dtype)
-    return tensor if tensor.dtype == spec.dtype else tensor.to(spec.dtype)
+    if classes:
+        return torch.nn.functional.one_hot(tensor.long(), classes).to(dtype)
+    return tensor if tensor.dtype == dtype else tensor.to(dtype)
+
+
+def _leaves(spec: Any) -> Any:
+    """What :func:`_tensor` makes of each observation array under ``spec``: (dtype, classes),
+    nested as the observations are; read once, not at every step."""
+    if isinstance(spec, Composite):
+        return {key: _leaves(value) for key, value in spec.items()}
+    return spec.dtype, spec.space.n if isinstance(spec, OneHot) else 0
 
 
 def _with_rows(observations: Any, rows: Any, slots: np.ndarray) -> Any:
@@ -66,6 +76,9 @@ def _with_rows(observations: Any, rows: Any, slots: np.ndarray) -> Any:
 class BatchedTorchRLEnv(EnvBase):
     """K episodes of :class:`~benchmark.envs.batched.BatchedExplorationEnv` as one TorchRL env;
     ``seed`` seeds slot k with ``seed + k`` (``config``: the batched env's keywords).
+    ``return_state=False`` leaves out the centralised ``state``, as PettingZooWrapper's keyword
+    does: half the bytes a collector copies at every step in ``flat``, for learners whose
+    critics read the observations (BenchMARL's MAPPO concatenates them where there is none).
 
     ``reset()`` draws a new episode in every slot (``seed``: reseeded first); a partial reset
     (a ``"_reset"`` mask, as collectors send) hands out the episodes the last step began in the
@@ -74,8 +87,12 @@ class BatchedTorchRLEnv(EnvBase):
     """
 
     def __init__(
-        self, num_envs: int, *, seed: int | None = None, device: Any = "cpu", **config: Any
-    ) -> None:
+        self, num_envs: int, *, seed: int | None = None, device: Any = "cpu",
+        return_state: bool = True, **config: Any,
+    ) -> None:  # fmt: skip
+        if not isinstance(return_state, bool):
+            raise ValueError(f"return_state must be True or False, got {return_state!r}")
+        self.return_state = return_state
         self.core = BatchedExplorationEnv(num_envs, **config)
         super().__init__(device=device, batch_size=torch.Size([self.core.num_envs]))
         self.group_map = {GROUP: list(self.core.possible_agents)}
@@ -108,10 +125,10 @@ class BatchedTorchRLEnv(EnvBase):
         if info:
             group["info"] = Composite(info, shape=(n,), device=device)
         state = _spec(core.template.state_space, device)
+        root = {"state": state.expand(k, *state.shape)} if self.return_state else {}
         self.observation_spec = Composite(
-            {GROUP: group.expand(k, n), "state": state.expand(k, *state.shape)},
-            shape=(k,), device=device,
-        )  # fmt: skip
+            {GROUP: group.expand(k, n), **root}, shape=(k,), device=device
+        )
         self.action_spec = Composite(
             {GROUP: Composite({"action": action.expand(k, n)}, shape=(k, n), device=device)},
             shape=(k,), device=device,
@@ -132,6 +149,9 @@ class BatchedTorchRLEnv(EnvBase):
              GROUP: Composite({f: done(k, n) for f in flags}, shape=(k, n), device=device)},
             shape=(k,), device=device,
         )  # fmt: skip
+        self._observation_leaves = _leaves(self.observation_spec[GROUP, "observation"])
+        self._state_leaf = _leaves(state)
+        self._info_keys = list(info)
 
     # ------------------------------------------------------------------------------ episodes
 
@@ -161,42 +181,39 @@ class BatchedTorchRLEnv(EnvBase):
         observations, infos = self.core.reset(kwargs.get("seed"), kwargs.get("options"))
         self._pending, self._pending_slots[:] = None, False
         self._mask_actions(observations)
-        return self._output(observations, self.core.state(), infos)
+        return self._output(observations, self._state(), infos)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         actions = tensordict.get((GROUP, "action")).cpu().numpy()
         observations, rewards, terminated, truncated, infos = self.core.step(actions)
-        state = self.core.state()
-        final = self.core.final
-        self._pending_slots[:] = False
-        if final is None:
-            self._pending = None
-            out = self._output(observations, state, infos)
-        else:
+        state, final = self._state(), self.core.final
+        self._mask_actions(observations)
+        self._pending, self._pending_slots[:] = None, False
+        if final is not None:
             slots = final.slots
             self._pending_slots[slots] = True
             # The new episodes' first observations wait for the collector's reset of the slots.
             self._pending = self._output(observations, state, self.core._infos())
-            last = _with_rows(observations, final.observations, slots)
+            observations = _with_rows(observations, final.observations, slots)
             if self.has_action_mask:  # PettingZooWrapper's mask of agents no longer acting
-                last[MASK][slots] = 1
-            state = state.copy()
-            assert final.states is not None
-            state[slots] = final.states
-            out = self._output(last, state, infos)
-        self._mask_actions(observations)
-        k, n = rewards.shape
-        group = out.get(GROUP)
-        group.set("reward", torch.from_numpy(rewards.astype(np.float32)).reshape(k, n, 1))
-        done = torch.from_numpy(terminated | truncated).reshape(k, 1)
-        for flag, value in (("done", done), ("terminated", torch.from_numpy(terminated)),
-                            ("truncated", torch.from_numpy(truncated))):  # fmt: skip
-            value = value.reshape(k, 1).to(self.device)
-            out.set(flag, value)
-            group.set(flag, value.unsqueeze(1).expand(k, n, 1).clone())
-        return out
+                observations[MASK][slots] = 1
+            if state is not None:
+                assert final.states is not None
+                state = state.copy()
+                state[slots] = final.states
+        n = rewards.shape[1]
+        root: dict[str, Any] = {}
+        group: dict[str, Any] = {"reward": torch.from_numpy(rewards.astype(np.float32)[..., None])}
+        for flag, value in (("done", terminated | truncated), ("terminated", terminated),
+                            ("truncated", truncated)):  # fmt: skip
+            root[flag] = torch.from_numpy(value[:, None])
+            group[flag] = torch.from_numpy(np.repeat(value[:, None, None], n, axis=1))
+        return self._output(observations, state, infos, root, group)
 
     # ------------------------------------------------------------------------------ helpers
+
+    def _state(self) -> np.ndarray | None:
+        return self.core.state() if self.return_state else None
 
     def _mask_actions(self, observations: Any) -> None:
         """Mask the action spec with the next actions' mask, as PettingZooWrapper does, so that
@@ -207,36 +224,46 @@ class BatchedTorchRLEnv(EnvBase):
             mask |= ~mask.any(-1, keepdim=True)
             self.action_spec[GROUP, "action"].update_mask(mask.to(self.device))
 
-    def _output(self, observations: Any, state: np.ndarray, infos: dict[str, Any]) -> TensorDict:
-        """The observation keys of a step's or reset's output, from the batched env's arrays."""
+    def _output(
+        self, observations: Any, state: np.ndarray | None, infos: dict[str, Any],
+        root: dict[str, Any] | None = None, group: dict[str, Any] | None = None,
+    ) -> TensorDict:  # fmt: skip
+        """A step's or reset's output from the batched env's arrays (and the step's ``root`` and
+        ``group`` tensors: rewards, done flags). Its leaves are views of those arrays where the
+        dtypes agree, and the tensordicts are made unchecked, as TorchRL's Brax env makes its
+        own: the specs are checked once (``tests/test_env_batched_torchrl.py``), and a checked
+        ``TensorDict`` cost more than the rest of this wrapper's step."""
         k, n = self.core.num_envs, self.core.n_robots
-        spec = self.observation_spec
-        group: dict[str, Any] = {}
+        leaves = self._observation_leaves
+        group = {} if group is None else group
         if isinstance(observations, dict):
             if MASK in observations:
                 group[MASK] = torch.from_numpy(observations[MASK].astype(bool))
-            inner = spec[GROUP, "observation"]
             group["observation"] = {
-                key: _tensor(value, inner[key])
-                for key, value in observations.items()
+                key: _tensor(value, *leaves[key]) for key, value in observations.items()
                 if key != MASK
-            }
+            }  # fmt: skip
         else:
-            group["observation"] = _tensor(observations, spec[GROUP, "observation"])
-        if "info" in spec[GROUP]:
-            group["info"] = {key: torch.from_numpy(np.asarray(value, dtype=np.float32))
-                             for key, value in infos.items() if key != MASK}  # fmt: skip
-        return TensorDict(
-            {GROUP: TensorDict(group, batch_size=(k, n)),
-             "state": _tensor(state, spec["state"])},
-            batch_size=(k,), device=self.device,
-        )  # fmt: skip
+            group["observation"] = _tensor(observations, *leaves)
+        if self._info_keys:
+            group["info"] = {key: torch.from_numpy(np.asarray(infos[key], dtype=np.float32))
+                             for key in self._info_keys}  # fmt: skip
+        cpu = torch.device("cpu")
+        source = {} if root is None else root
+        source[GROUP] = TensorDict._new_unsafe(group, batch_size=torch.Size((k, n)), device=cpu)
+        if state is not None:
+            source["state"] = _tensor(state, *self._state_leaf)
+        out = TensorDict._new_unsafe(source, batch_size=self.batch_size, device=cpu)
+        return out if self.device == cpu else out.to(self.device)
 
 
 def make_env(
-    num_envs: int, device: Any = "cpu", seed: int | None = None, **config: Any
-) -> BatchedTorchRLEnv:
+    num_envs: int, device: Any = "cpu", seed: int | None = None, return_state: bool = True,
+    **config: Any,
+) -> BatchedTorchRLEnv:  # fmt: skip
     """The batched env for BenchMARL's task class: ``num_envs`` slots seeded ``seed + k``, its
     tensors on ``device``; ``config`` is the task's config, ExplorationEnv's keywords (but
     ``render_mode``)."""
-    return BatchedTorchRLEnv(num_envs, seed=seed, device=device, **config)
+    return BatchedTorchRLEnv(
+        num_envs, seed=seed, device=device, return_state=return_state, **config
+    )
