@@ -4,15 +4,16 @@ TorchRL or BenchMARL learner collects per second before it learns anything.
 Each environment is collected by the same collector with its own random policy (uniform over
 the action spec: moves, or directions, a masked one going where the environment sends it), in
 flat observations on usar-v1 training draws: (a) one ``ExplorationEnv`` in TorchRL's
-``PettingZooWrapper`` (as ``benchmark/envs/benchmarl_task.py`` builds it today), (b) the
-batched env's TorchRL ``EnvBase`` with K slots (:mod:`benchmark.envs.batched_torchrl`), with
-the collector's defaults (as BenchMARL builds it) and with :data:`FAST`, and, where VMAS is
-installed, (c) VMAS's ``simple_spread`` (3 agents) batched in the same number of CPU
-environments, for scale. A frame is one team-step (one step of one episode) in all of them.
-Torch runs on one intra-op thread throughout (:func:`torch_threads`): its default, one per
-core, ran these collectors 5 to 10 times slower on a busy 2-core machine (``docs/env.md``).
-The first batch loads compiled code and is not timed; the rate is the median of ``repeats``
-passes over ``batches`` batches. The machine's other load counts: compare rates of one run.
+``PettingZooWrapper`` (the BenchMARL task's ``pettingzoo`` backend), (b) the batched env's
+TorchRL ``EnvBase`` with K slots (:mod:`benchmark.envs.batched_torchrl`) in each of
+:data:`SETTINGS`: the collector's defaults (as BenchMARL builds it), :data:`FAST`, and that
+without ``state`` (half the bytes), and, where VMAS is installed, (c) VMAS's
+``simple_spread`` (3 agents) batched in the same number of CPU environments, for scale. A frame
+is one team-step (one step of one episode) in all of them. Torch runs on one intra-op thread
+throughout (:func:`torch_threads`): its default, one a core, ran these collectors up to 12
+times slower on a busy 2-core machine (``docs/env.md``). The first batch loads compiled code
+and is not timed; the rate is the median of ``repeats`` passes over ``batches`` batches. The
+machine's other load counts: compare rates of one run.
 """
 
 from __future__ import annotations
@@ -30,10 +31,18 @@ DATASET = "usar-v1"
 SEED = 20261223
 SLOTS = (64, 256)
 FAST = {"return_same_td": True}
-"""The collector's one setting that speeds the batched env up (2 to 4 times with moves, 1.4
-with directions, here): it yields its own buffer instead of a fresh copy of it, whose hundreds
-of megabytes the system hands out page by page at every batch. For a learner that is done with
-a batch (extended a replay buffer, computed its advantages) before it asks for the next one."""
+"""The collector's one setting that speeds the batched env up (2 to 3 times with moves, up to
+2.4 times with directions, here): it yields its own buffer instead of a fresh copy of it, whose
+hundreds of megabytes the system hands out page by page at every batch. For a learner that is
+done with a batch (extended a replay buffer, computed its advantages) before it asks for the
+next one."""
+
+SETTINGS: tuple[tuple[str, dict[str, Any], bool], ...] = (
+    ("defaults", {}, True),
+    ("return_same_td", FAST, True),
+    ("return_same_td, return_state=False", FAST, False),
+)
+"""The batched env's rows: the collector's keywords and the env's ``return_state``."""
 
 
 @contextmanager
@@ -90,11 +99,11 @@ def _wrapped(action_format: str) -> Any:
     return PettingZooWrapper(env, categorical_actions=True, return_state=True, seed=SEED)
 
 
-def _batched(num_envs: int, action_format: str) -> Any:
+def _batched(num_envs: int, action_format: str, return_state: bool = True) -> Any:
     from benchmark.envs.batched_torchrl import make_env
 
-    return make_env(num_envs, seed=SEED, dataset=DATASET, observation_format="flat",
-                    action_format=action_format)  # fmt: skip
+    return make_env(num_envs, seed=SEED, return_state=return_state, dataset=DATASET,
+                    observation_format="flat", action_format=action_format)  # fmt: skip
 
 
 def _vmas(num_envs: int) -> Any:
@@ -114,7 +123,7 @@ def vmas_installed() -> bool:
 
 def collector_rates(quick: bool = False, threads: int | None = 1) -> list[Rate]:
     """(a) the wrapped ParallelEnv, (b) the batched EnvBase at each of :data:`SLOTS` (the first
-    only with ``quick``) with the collector's defaults and with :data:`FAST`, moves and
+    only with ``quick``) in each of :data:`SETTINGS`, moves and
     directions, with the batched env's own ``step()`` beside it
     (:func:`benchmark.perf.batched.batched_rate`, as many steps), and (c) VMAS at the same K,
     if installed; torch on ``threads`` intra-op threads (``None``: as it is). 400 steps a slot
@@ -131,10 +140,10 @@ def collector_rates(quick: bool = False, threads: int | None = 1) -> list[Rate]:
                 partial(_wrapped, action_format), steps, batches,
             ))  # fmt: skip
             for k in slots:
-                for settings, kwargs in (("defaults", {}), ("return_same_td", FAST)):
+                for settings, kwargs, state in SETTINGS:
                     rates.append(collector_rate(
                         f"BatchedTorchRLEnv, K={k}, flat + {action_format}, {settings}",
-                        partial(_batched, k, action_format), k * steps, batches, **kwargs,
+                        partial(_batched, k, action_format, state), k * steps, batches, **kwargs,
                     ))  # fmt: skip
                 rates.append(batched_rate(k, action_format, steps=steps * batches, repeats=1))
         if vmas_installed():
