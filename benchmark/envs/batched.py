@@ -301,6 +301,11 @@ class BatchedExplorationEnv:
         """Each slot's centralised state, the ParallelEnv's ``state()`` stacked: [K, ...]."""
         return self._format.state(self.team(), self.image_layout)
 
+    def infos(self) -> dict[str, np.ndarray]:
+        """The infos of every slot now: after a step, for the slots it reset, their new
+        episode's first (what a reset returns); elsewhere the step's, metrics not filled."""
+        return self._infos()
+
     def _infos(self, ended: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """The ParallelEnv's infos, each key an array [K, N, ...] (``exchanged_with``
         bool[K, N, N], by robot id); the benchmark's metrics of the slots whose episode

@@ -193,7 +193,7 @@ class BatchedTorchRLEnv(EnvBase):
             slots = final.slots
             self._pending_slots[slots] = True
             # The new episodes' first observations wait for the collector's reset of the slots.
-            self._pending = self._output(observations, state, self.core._infos())
+            self._pending = self._output(observations, state, self.core.infos())
             observations = _with_rows(observations, final.observations, slots)
             if self.has_action_mask:  # PettingZooWrapper's mask of agents no longer acting
                 observations[MASK][slots] = 1

@@ -112,7 +112,7 @@ class AgentVectorEnv(VectorEnv):
         if final is not None:
             # The batched env's infos of an ended slot are its episode's last; those of its new
             # episode are what it reads now (every other slot's are unchanged by the resets).
-            reset_infos = self.rows(self.env._infos())
+            reset_infos = self.rows(self.env.infos())
             ended = (final.slots[:, None] * n + np.arange(n)).ravel()
             last = self.rows(final.observations)
         return RowStep(
