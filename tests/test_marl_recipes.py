@@ -14,8 +14,8 @@ TorchRL's, BenchMARL's and SuperSuit's recipes run on this venv (the ``marl`` ex
 share, so it runs on a venv of its own, ``.venv/agilerl`` (``.ci/run`` makes it; another one
 with ``MRE_AGILERL_PYTHON`` naming its python): without it the test is skipped, unless ``CI``
 is set, and then it fails. RLlib's runs on this venv's python where ``ray.rllib`` imports (it
-needs ``ray[rllib]``, which the ``marl`` extra does not hold), else on ``MRE_RLLIB_PYTHON``'s,
-and is skipped without either.
+needs ``ray[rllib]``, which the ``marl`` extra does not hold), else on ``.venv/rllib``'s (or
+``MRE_RLLIB_PYTHON``'s), and is skipped without either: CI makes no such venv.
 """
 
 from __future__ import annotations
@@ -161,14 +161,15 @@ def test_agilerl_ippo_recipe(tmp_path: Path) -> None:
 
 
 def rllib_python() -> str:
-    for python in (sys.executable, os.environ.get("MRE_RLLIB_PYTHON")):
-        if python and Path(python).exists():
+    default = str(ROOT / ".venv" / "rllib" / "bin" / "python")
+    for python in (sys.executable, os.environ.get("MRE_RLLIB_PYTHON") or default):
+        if Path(python).exists():
             found = subprocess.run([python, "-c", "import ray.rllib"], capture_output=True)
             if found.returncode == 0:
                 return python
     pytest.skip(
         "ray.rllib does not import here (ray[rllib] holds gymnasium at 1.2.2; docs/env.md, "
-        "'RLlib') and MRE_RLLIB_PYTHON names no python where it does"
+        "'RLlib'), nor in .venv/rllib or MRE_RLLIB_PYTHON's python"
     )
 
 
