@@ -1,11 +1,13 @@
 """Each training recipe of ``docs/env.md`` ("Recipes") runs as a user runs it, a script under
-``docs/recipes/`` in a fresh process, for two short iterations: it completes them, its losses
-are finite, it logs the episodes that ended in each iteration, and it leaves a checkpoint its
-library loads.
+``docs/recipes/`` in a fresh process, for two or three short iterations: it completes them, its
+losses are finite, it logs the episodes that ended in each iteration, and it leaves a checkpoint
+its library loads.
 
 Episodes are cut at 40 steps and the first iteration is shorter than that, so it ends none (its
 episode figures are null) and the second ends exactly one in every episode stepped together
-(how many proves how many were). The figures of an ended episode are checked against what the
+(how many proves how many were). The recipes that add up returns themselves (SuperSuit's,
+AgileRL's, RLlib's) run until a second episode has ended where the first did, so a return not
+restarted at an episode's end shows. The figures of an ended episode are checked against what the
 ``score`` reward is: every robot's return is the coverage gained in percent minus the steps, and
 the episode began with some of the map, never all of it, already seen.
 
@@ -49,8 +51,8 @@ def run_recipe(python: str, script: str, out: Path, *args: str) -> list[dict[str
     return [json.loads(line) for line in done.stdout.splitlines() if line.startswith("{")]
 
 
-def assert_two_finite_iterations(rows: list[dict[str, Any]], *losses: str) -> None:
-    assert [row["iteration"] for row in rows] == [0, 1]
+def assert_finite_iterations(rows: list[dict[str, Any]], n: int, *losses: str) -> None:
+    assert [row["iteration"] for row in rows] == list(range(n))
     for row in rows:
         for key in losses:
             assert math.isfinite(row[key]), (key, row)
@@ -76,7 +78,7 @@ def test_torchrl_ppo_recipe(tmp_path: Path) -> None:
     # 4 episodes stepped together, 30 steps each an iteration: the first ends none.
     args = ("--envs", "4", "--frames-per-batch", "120")
     rows = run_recipe(sys.executable, "torchrl_ppo.py", tmp_path, *args)
-    assert_two_finite_iterations(rows, "loss_objective", "loss_critic", "loss_entropy")
+    assert_finite_iterations(rows, 2, "loss_objective", "loss_critic", "loss_entropy")
     assert [row["frames"] for row in rows] == [120, 240]
     assert_ended_episodes(rows, [0, 4])
     checkpoint = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
@@ -99,7 +101,7 @@ def test_torchrl_ppo_recipe_refuses_frames_the_envs_do_not_divide(tmp_path: Path
 def test_benchmarl_mappo_recipe(tmp_path: Path) -> None:
     args = ("--envs", "4", "--frames-per-batch", "120")
     rows = run_recipe(sys.executable, "benchmarl_mappo.py", tmp_path, *args)
-    assert_two_finite_iterations(rows, "loss_objective", "loss_critic")
+    assert_finite_iterations(rows, 2, "loss_objective", "loss_critic")
     assert [row["frames"] for row in rows] == [120, 240]
     assert_ended_episodes(rows, [0, 4])
     (run,) = (p for p in tmp_path.iterdir() if p.is_dir())  # BenchMARL's folder of the run
@@ -120,14 +122,14 @@ def test_supersuit_sb3_ppo_recipe_is_reproducible(tmp_path: Path) -> None:
     below SuperSuit's SB3 wrapper, which passes no seed on)."""
     from stable_baselines3 import PPO
 
-    args = ("--steps-per-iteration", "32")
+    args = ("--iterations", "3", "--steps-per-iteration", "28")  # episodes end at 40 and 80
     rows = run_recipe(sys.executable, "supersuit_sb3_ppo.py", tmp_path / "a", *args)
-    assert_two_finite_iterations(rows, "loss", "policy_gradient_loss", "value_loss")
-    assert [row["timesteps"] for row in rows] == [192, 384]  # 32 steps x 3 robots x 2 copies
-    assert_ended_episodes(rows, [0, 2])
+    assert_finite_iterations(rows, 3, "loss", "policy_gradient_loss", "value_loss")
+    assert [row["timesteps"] for row in rows] == [168, 336, 504]  # 28 steps x 3 robots x 2 copies
+    assert_ended_episodes(rows, [0, 2, 2])
     assert rows == run_recipe(sys.executable, "supersuit_sb3_ppo.py", tmp_path / "b", *args)
     model = PPO.load(tmp_path / "a" / "checkpoint.zip", device="cpu")
-    assert model.num_timesteps == 384
+    assert model.num_timesteps == 504
 
 
 def agilerl_python() -> str:
@@ -144,10 +146,11 @@ def agilerl_python() -> str:
 @pytest.mark.slow
 def test_agilerl_ippo_recipe(tmp_path: Path) -> None:
     python = agilerl_python()
-    rows = run_recipe(python, "agilerl_ippo.py", tmp_path, "--steps-per-iteration", "24")
-    assert_two_finite_iterations(rows, "loss_robot")
-    assert [row["steps"] for row in rows] == [48, 96]  # 24 steps x 2 envs
-    assert_ended_episodes(rows, [0, 2])
+    args = ("--iterations", "3", "--steps-per-iteration", "28")  # episodes end at 40 and 80
+    rows = run_recipe(python, "agilerl_ippo.py", tmp_path, *args)
+    assert_finite_iterations(rows, 3, "loss_robot")
+    assert [row["steps"] for row in rows] == [56, 112, 168]  # 28 steps x 2 envs
+    assert_ended_episodes(rows, [0, 2, 2])
     load = (
         "import sys; from agilerl.algorithms import IPPO; "
         "agent = IPPO.load(sys.argv[1]); print(sorted(agent.actors))"
@@ -179,7 +182,7 @@ def test_rllib_ppo_recipe(tmp_path: Path) -> None:
     # One episode at a time, 100 steps an iteration: the episode of steps 80 to 120 ends in
     # the second, its return summed over both.
     rows = run_recipe(python, "rllib_ppo.py", tmp_path, "--steps-per-iteration", "100")
-    assert_two_finite_iterations(rows, "loss_total", "loss_policy", "loss_vf")
+    assert_finite_iterations(rows, 2, "loss_total", "loss_policy", "loss_vf")
     assert [row["steps"] for row in rows] == [100, 200]
     assert_ended_episodes(rows, [2, 3])
     # The shared policy, as RLlib loads it for inference: 9 moves' logits from a flat observation.
