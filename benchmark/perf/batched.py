@@ -62,14 +62,54 @@ def timed_steps(env: object, actions: np.ndarray) -> float:
     return time.perf_counter() - start
 
 
+def processes_rate(
+    processes: int, num_envs: int, action_format: str = "moves", steps: int = 300
+) -> Rate:
+    """Team-steps per second of ``processes`` processes stepping a batched env of ``num_envs``
+    slots each, on one thread each, all at once: the machine's cores used without numba's
+    threads (whose every step waits for the slowest). Each process times one pass after its
+    warm-up, started together at a barrier; the rate is all their team-steps over the longest
+    pass."""
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")  # no numba or torch state inherited
+    barrier = context.Manager().Barrier(processes)
+    with context.Pool(processes) as pool:
+        seconds = pool.starmap(
+            _one_pass, [(num_envs, action_format, steps, barrier, i) for i in range(processes)]
+        )
+    label = (f"BatchedExplorationEnv.step, {processes} processes x K={num_envs}, flat + "
+             f"{action_format}, 1 thread each")  # fmt: skip
+    return Rate(label, processes * num_envs, processes * num_envs * steps, max(seconds))
+
+
+def _one_pass(num_envs: int, action_format: str, steps: int, barrier: object, i: int) -> float:
+    from benchmark.api.protocol import MOVES
+    from benchmark.api.sectors import N_DIRECTIONS
+    from benchmark.envs.batched import BatchedExplorationEnv
+
+    env = BatchedExplorationEnv(num_envs, DATASET, observation_format="flat",
+                                action_format=action_format)  # fmt: skip
+    size = N_DIRECTIONS if action_format == "directions" else len(MOVES)
+    actions = np.random.default_rng(SEED + i).integers(0, size, (steps, num_envs, env.n_robots))
+    env.reset(seed=SEED + i * num_envs)
+    timed_steps(env, actions[:20])  # loads the compiled code
+    env.reset(seed=SEED + i * num_envs)
+    barrier.wait()  # type: ignore[attr-defined]
+    return timed_steps(env, actions)
+
+
 def batched_rates(quick: bool = False) -> list[Rate]:
     """The batched env with moves and directions at each of :data:`SLOTS`, on one thread and on
-    two (the first K only, one short pass, with ``quick``)."""
+    two, and as two processes of half the slots (the first K only, one short pass, with
+    ``quick``)."""
     slots = SLOTS[:1] if quick else SLOTS
     steps, repeats = (60, 1) if quick else (300, 3)
-    return [
-        batched_rate(k, action_format, steps=steps, repeats=repeats, threads=threads)
-        for action_format in ("moves", "directions")
-        for k in slots
-        for threads in (1, 2)
-    ]
+    rates = []
+    for action_format in ("moves", "directions"):
+        for k in slots:
+            for threads in (1, 2):
+                rates.append(batched_rate(k, action_format, steps=steps, repeats=repeats,
+                                          threads=threads))  # fmt: skip
+            rates.append(processes_rate(2, k // 2, action_format, steps))
+    return rates
