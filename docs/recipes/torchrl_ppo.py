@@ -32,10 +32,12 @@ from benchmark.envs.batched_torchrl import GROUP, BatchedTorchRLEnv
 def make_env(envs: int, seed: int, max_cycles: int, threads: int = 1) -> TransformedEnv:
     """``envs`` episodes in lockstep (slot k seeded ``seed + k``, stepped on ``threads`` of
     numba's threads), v2's ``score`` reward; each robot's running return at ``(GROUP,
-    "episode_reward")``, zeroed when its slot resets."""
+    "episode_reward")``, zeroed when its slot resets. No ``state``: the critic reads the robots'
+    observations, and the collector copies half the bytes without it."""
     env = BatchedTorchRLEnv(
-        envs, seed=seed, observation_format="flat", max_cycles=max_cycles, threads=threads
-    )
+        envs, seed=seed, return_state=False, observation_format="flat", max_cycles=max_cycles,
+        threads=threads,
+    )  # fmt: skip
     return TransformedEnv(
         env, RewardSum(in_keys=[(GROUP, "reward")], out_keys=[(GROUP, "episode_reward")])
     )
@@ -106,9 +108,11 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     critic = TensorDictModule(
         critic_net, in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "state_value")]
     )
+    # return_same_td: the collector hands out its own buffer, not a copy a batch; each batch is
+    # copied into the replay buffer and read before the next one is collected.
     collector = SyncDataCollector(
         env, policy, frames_per_batch=args.frames_per_batch,
-        total_frames=args.frames_per_batch * args.iterations,
+        total_frames=args.frames_per_batch * args.iterations, return_same_td=True,
     )  # fmt: skip
     buffer = ReplayBuffer(
         storage=LazyTensorStorage(args.frames_per_batch),
