@@ -20,7 +20,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
-from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from benchmark.api.policy import Action, Cell, Observation
@@ -33,6 +32,7 @@ from benchmark.envs.directions import add_direction_infos, add_masks, team_targe
 from benchmark.envs.draws import draw_key
 from benchmark.envs.episode_info import EMPTY_EPISODE_INFO, episode_info
 from benchmark.envs.rewards import Reward, StepChange, make_reward
+from benchmark.envs.seeding import EpisodeGenerator
 from benchmark.envs.tally import DISTANCES, tally
 from benchmark.envs.team_batch import TeamBatch
 from benchmark.sim.episode import EpisodeSpec
@@ -48,7 +48,7 @@ def agent_name(robot: int) -> str:
     return f"robot_{robot}"
 
 
-class ExplorationEnv(ParallelEnv):
+class ExplorationEnv(EpisodeGenerator, ParallelEnv):
     """Protocol v1 on a dataset split, with a named reward (:mod:`benchmark.envs.rewards`).
 
     Actions are move indices (``Discrete(9)``: 0 stay, then N, NE, ..., NW), checked by
@@ -123,8 +123,6 @@ class ExplorationEnv(ParallelEnv):
         self.agents: list[str] = []
         h, w = self._shape = self._maps_shape()
         self._make_spaces()
-        self._np_random: np.random.Generator | None = None
-        self._np_random_seed: int | None = None
         self._world: World | None = None
         self._team: TeamObservation | None = None
         """This step's observation of the team, whose arrays are handed out as observations."""
@@ -206,28 +204,6 @@ class ExplorationEnv(ParallelEnv):
     def state_space(self) -> spaces.Box:
         return self._state_space
 
-    # ------------------------------------------------------------------------------ seeding
-
-    @property
-    def np_random(self) -> np.random.Generator:
-        """The generator that draws episodes; seeded from OS entropy on first use if no seed
-        was given (as Gymnasium's ``Env.np_random``)."""
-        if self._np_random is None:
-            self._np_random, self._np_random_seed = seeding.np_random()
-        return self._np_random
-
-    @np_random.setter
-    def np_random(self, value: np.random.Generator) -> None:
-        self._np_random, self._np_random_seed = value, -1
-
-    @property
-    def np_random_seed(self) -> int:
-        """The seed of ``np_random`` (-1 if a generator was set directly)."""
-        if self._np_random_seed is None:
-            self.np_random  # noqa: B018  (draws the seed, as Gymnasium does)
-        assert self._np_random_seed is not None
-        return self._np_random_seed
-
     # ------------------------------------------------------------------------------ episodes
 
     def reset(
@@ -238,9 +214,7 @@ class ExplorationEnv(ParallelEnv):
         (a name), ``start`` (a corner) and ``replicate`` (a frozen one reproduces the
         benchmark's episode exactly)."""
         if seed is not None:
-            # default_rng(seed) is exactly the generator reset(seed) has always drawn from.
-            self._np_random = np.random.default_rng(seed)
-            self._np_random_seed = int(seed) if isinstance(seed, int | np.integer) else -1
+            self.seed_generator(seed)
         self.key = draw_key(self.np_random, self.ds, self.split, self.condition_indices, options)
         spec = self.spec = self.ds.episode(self.key, fresh=True)
         self._shape = (int(spec.grid.shape[0]), int(spec.grid.shape[1]))
