@@ -23,8 +23,6 @@ from tensordict import TensorDictBase
 from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
 GROUP = "robot"
-INFO_KEYS = ("own_coverage", "team_coverage", "exchanged_with", "collided", "action_failed",
-             "goal_unreachable")  # fmt: skip
 
 
 class FastPettingZooWrapper(PettingZooWrapper):
@@ -47,7 +45,7 @@ class FastPettingZooWrapper(PettingZooWrapper):
         else:
             group.get("action_mask").fill_(True)
         info = group.get("info")
-        for key in INFO_KEYS:
+        for key in info.keys():  # every key the env's infos have (the spec's)
             values = np.array([infos[a][key] for a in agents], dtype=np.float32)
             info.set(key, torch.from_numpy(values))
 
