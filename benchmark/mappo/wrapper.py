@@ -45,7 +45,7 @@ class FastPettingZooWrapper(PettingZooWrapper):
         else:
             group.get("action_mask").fill_(True)
         info = group.get("info")
-        for key in info.keys():  # every key the env's infos have (the spec's)
+        for key in info.keys():  # noqa: SIM118  (a TensorDict iterates its batch, not keys)
             values = np.array([infos[a][key] for a in agents], dtype=np.float32)
             info.set(key, torch.from_numpy(values))
 
