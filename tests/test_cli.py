@@ -81,6 +81,32 @@ def test_episode_of_a_policy_that_breaks_the_interface_exits_1(tmp_path: Path) -
     assert "robot 0 at step 1: act() returned str, not an Action" in " ".join(result.output.split())
 
 
+def test_perf_env_prints_every_environment_s_measure_in_one_table(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``perf --env`` gathers the four groups of measures (each tested where it is made) into
+    one table, with the targets in its caption; the measures are stubbed here, the wiring not."""
+    from benchmark.perf import batched, collectors, environment, vector
+    from benchmark.perf.simulator import Rate
+
+    asked = []
+    for module, name in ((environment, "format_rates"), (batched, "batched_rates"),
+                         (vector, "vector_rates"), (collectors, "collector_rates")):  # fmt: skip
+
+        def rates(quick: bool = False, name: str = name) -> list[Rate]:
+            asked.append((name, quick))
+            return [Rate(f"{name} row", 1, 1000, 0.5)]
+
+        monkeypatch.setattr(module, name, rates)
+    result = runner.invoke(app, ["perf", "--env", "--quick"])
+    assert result.exit_code == 0, result.output
+    printed = " ".join(result.output.split())  # the table's wrapped lines as one
+    assert [q for _, q in asked] == [True] * 4
+    for name, _ in asked:
+        assert f"{name} row" in printed
+    assert "2,000" in printed and "50,000 (moves), 20,000 (directions)" in printed
+
+
 @pytest.mark.slow
 def test_perf_quick_prints_every_figure() -> None:
     result = runner.invoke(app, ["perf", "--quick"])
