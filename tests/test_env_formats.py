@@ -19,8 +19,8 @@ from benchmark.api.planning import frontier_mask
 from benchmark.api.policy import Action
 from benchmark.api.sectors import sector_of, sector_targets
 from benchmark.dataset import load_dataset
+from benchmark.envs.actions import direction_actions
 from benchmark.envs.arrays import FORMATS, IMAGE_CHANNELS
-from benchmark.envs.directions import to_direction_action
 from benchmark.envs.exploration import ExplorationEnv
 from benchmark.envs.team_batch import TeamBatch
 
@@ -253,8 +253,16 @@ def test_masked_and_out_of_range_directions_are_refused_by_agent_and_sector() ->
         env.step({"robot_0": 2.0})
 
 
+def _one_direction(value: object, targets: list) -> Action:
+    """Robot 0's protocol action for direction ``value``, its sectors' targets ``targets``."""
+    mask = np.array([[t is not None for t in targets]], dtype=np.int8)
+    actions, _ = direction_actions(["robot_0"], {"robot_0": value}, (H, W), 1, [targets], mask,
+                                   strict=True)  # fmt: skip
+    return actions[0]
+
+
 def test_with_no_sector_open_every_direction_stays() -> None:
-    assert to_direction_action("robot_0", 3, 0, (H, W), 1, [None] * 8) == Action(0)
+    assert _one_direction(3, [None] * 8) == Action(0)
     targets = [None] * 8
     targets[2] = (4, 5)
-    assert to_direction_action("robot_0", np.int64(2), 0, (H, W), 1, targets) == Action.to((4, 5))
+    assert _one_direction(np.int64(2), targets) == Action.to((4, 5))

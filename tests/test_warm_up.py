@@ -16,7 +16,7 @@ from benchmark.harness.check_child import play_in_child
 from benchmark.harness.check_child_main import Job
 from benchmark.harness.records import read_episodes
 from benchmark.harness.runner import default_options, run_submission
-from benchmark.harness.warm_up import WARM_UP_STEPS, has_own_kernels, warm_up_spec
+from benchmark.harness.warm_up import WARM_UP_STEPS, has_own_kernels, python_code, warm_up_spec
 
 DS = "usar-v1"
 
@@ -88,6 +88,6 @@ def test_the_warm_up_episode_is_short_and_on_a_map_of_its_own() -> None:
 def test_own_kernels_are_read_off_the_python_files_only(tmp_path: Path) -> None:
     folder = write_submission(tmp_path / "sub", WITHOUT, extra_files={"NOTES.md": "numba"})
     files = [Path("policy.py"), Path("NOTES.md")]
-    assert not has_own_kernels(folder, files)
+    assert not has_own_kernels(python_code(folder, files))
     (folder / "kernels.py").write_text("from numba import njit\n")
-    assert has_own_kernels(folder, [*files, Path("kernels.py")])
+    assert has_own_kernels(python_code(folder, [*files, Path("kernels.py")]))

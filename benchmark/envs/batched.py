@@ -153,7 +153,6 @@ class BatchedExplorationEnv:
         for slot in range(self.num_envs):
             self._reset_slot(slot, options)
         self.final = None
-        self.direction_taken[:] = STAY
         self._count(self.slots.everywhere)
         return self._observations(), self._infos()
 
@@ -202,12 +201,13 @@ class BatchedExplorationEnv:
         s.play(moves, goals, self.action_format == "directions")
         rewards = self._rewards(before)
         complete = s.known >= s.n_explorable
-        out_of_time = ~complete & (s.step >= min(self.max_cycles, self.rules.t_max))
+        out_of_time = ~complete & (s.step >= self.max_cycles)  # max_cycles <= t_max
         done = np.flatnonzero(complete | out_of_time)
-        observations, infos = self._observations(), self._infos(done)
+        ended = {int(k): self.trajectory(int(k)) for k in done}
+        observations, infos = self._observations(), self._infos(ended)
         self.final = None
         if len(done):
-            self.final = self._finish(done, observations)
+            self.final = self._finish(done, observations, ended)
             for slot in done.tolist():
                 self._reset_slot(slot)
             mask = np.zeros(self.num_envs, dtype=np.bool_)
@@ -306,10 +306,11 @@ class BatchedExplorationEnv:
         episode's first (what a reset returns); elsewhere the step's, metrics not filled."""
         return self._infos()
 
-    def _infos(self, ended: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    def _infos(self, ended: dict[int, Trajectory] | None = None) -> dict[str, np.ndarray]:
         """The ParallelEnv's infos, each key an array [K, N, ...] (``exchanged_with``
         bool[K, N, N], by robot id); the benchmark's metrics of the slots whose episode
-        ``ended`` in this step (-1 elsewhere, :mod:`benchmark.envs.episode_info`)."""
+        ``ended`` in this step, from their trajectories (-1 elsewhere,
+        :mod:`benchmark.envs.episode_info`)."""
         s, n = self.slots, self.n_robots
         cells = s.n_explorable[:, None].astype(np.float64)
         return {
@@ -332,16 +333,18 @@ class BatchedExplorationEnv:
             out["action_mask"] = self.action_masks()
         return out
 
-    def _episode_infos(self, ended: np.ndarray | None) -> dict[str, np.ndarray]:
+    def _episode_infos(self, ended: dict[int, Trajectory] | None) -> dict[str, np.ndarray]:
         k, n = self.num_envs, self.n_robots
         out = {key: np.full((k, n), NOT_ENDED) for key in EPISODE_INFO_KEYS}
-        for slot in [] if ended is None else ended.tolist():
-            for key, value in episode_info(self.trajectory(slot), self.rules).items():
+        for slot, trajectory in (ended or {}).items():
+            for key, value in episode_info(trajectory, self.rules).items():
                 out[key][slot] = value
         return out
 
-    def _finish(self, done: np.ndarray, observations: Any) -> FinalStep:
-        trajectories = [self.trajectory(int(k)) for k in done]
+    def _finish(
+        self, done: np.ndarray, observations: Any, ended: dict[int, Trajectory]
+    ) -> FinalStep:
+        trajectories = list(ended.values())
         keys = [self.keys[int(k)] for k in done]
         rows = (
             {key: value[done].copy() for key, value in observations.items()}

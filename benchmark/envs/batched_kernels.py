@@ -18,12 +18,13 @@ from benchmark.sim.maps import UNKNOWN
 
 
 @njit(cache=True)
-def _sense_and_talk(
+def sense_and_talk(
     k, t, h, w, truth, sight, off_r, off_c, explorable, pos, maps, team_known, radio_until,
     seen_pos, seen_at, scan_fail, comm_fail, pairs, comm_range, down_steps, known,
     rec_pos, rec_known, rec_in_range, rec_exchanged, rec_failed,
 ):  # fmt: skip
-    """Steps 4 and 5 of slot ``k`` at step ``t`` (scan, exchange) and their records."""
+    """Steps 4 and 5 of slot ``k`` at step ``t`` (scan, exchange) and their records; at
+    ``t = 0``, its placement (its arrays already reset)."""
     known[k] += kernels.scan(
         truth[k], h, w, sight[k], off_r, off_c, pos[k], maps[k], scan_fail[k, t],
         team_known[k], explorable[k],
@@ -39,20 +40,6 @@ def _sense_and_talk(
     rec_in_range[k, t] = in_range
     rec_exchanged[k, t] = exchanged
     rec_failed[k, t] = failed
-
-
-@njit(cache=True)
-def place(
-    k, h, w, truth, sight, off_r, off_c, explorable, pos, maps, team_known, radio_until,
-    seen_pos, seen_at, scan_fail, comm_fail, pairs, comm_range, down_steps, known,
-    rec_pos, rec_known, rec_in_range, rec_exchanged, rec_failed,
-):  # fmt: skip
-    """Step 0 of slot ``k`` (its arrays already reset): the scan and exchange at placement."""
-    _sense_and_talk(
-        k, 0, h, w, truth, sight, off_r, off_c, explorable, pos, maps, team_known, radio_until,
-        seen_pos, seen_at, scan_fail, comm_fail, pairs, comm_range, down_steps, known,
-        rec_pos, rec_known, rec_in_range, rec_exchanged, rec_failed,
-    )  # fmt: skip
 
 
 @njit(cache=True)
@@ -83,7 +70,7 @@ def _play_one(
         truth[k], h, w, pos[k], chosen, act_fail[k, t], act_choice[k, t],
         rec_collisions[k, t], rec_act_failed[k, t],
     )  # fmt: skip
-    _sense_and_talk(
+    sense_and_talk(
         k, t, h, w, truth, sight, off_r, off_c, explorable, pos, maps, team_known,
         radio_until, seen_pos, seen_at, scan_fail, comm_fail, pairs, comm_range, down_steps,
         known, rec_pos, rec_known, rec_in_range, rec_exchanged, rec_failed,

@@ -25,9 +25,8 @@ from gymnasium import spaces
 from numba import njit
 
 from benchmark.api import search
-from benchmark.api.policy import Action, Cell
+from benchmark.api.policy import Cell
 from benchmark.api.sectors import N_DIRECTIONS, sector_of
-from benchmark.envs.actions import direction_actions, to_action
 
 
 def mask_space() -> spaces.Box:
@@ -150,21 +149,3 @@ def add_direction_infos(
     if masks is not None:
         for info, mask in zip(infos.values(), masks.copy(), strict=True):
             info["action_mask"] = mask
-
-
-def to_direction_action(
-    agent: str,
-    value: object,
-    robot: int,
-    shape: tuple[int, int],
-    step: int,
-    targets: list[Cell | None],
-    strict: bool = True,
-) -> Action:
-    """One robot's :func:`~benchmark.envs.actions.direction_actions` (``targets`` its row of
-    :func:`team_targets`)."""
-    if isinstance(value, Action):
-        return to_action(agent, value, robot, shape, step)
-    mask = np.array([[t is not None for t in targets]], dtype=np.int8)
-    actions, _ = direction_actions([agent], {agent: value}, shape, step, [targets], mask, strict)
-    return actions[0]

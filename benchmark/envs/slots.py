@@ -102,8 +102,8 @@ class Slots:
         self.rec_unreachable[k, 0] = False
         h, w = self.shape
         r = self.rules
-        bk.place(
-            k, h, w, self.truth, self.sight, self.off_r, self.off_c, self.explorable, self.pos,
+        bk.sense_and_talk(
+            k, 0, h, w, self.truth, self.sight, self.off_r, self.off_c, self.explorable, self.pos,
             self.maps, self.team_known, self.radio_until, self.seen_pos, self.seen_at,
             self.scan_fail, self.comm_fail, self.pairs, r.comm_range, r.radio_down_steps,
             self.known, self.rec_pos, self.rec_known, self.rec_in_range, self.rec_exchanged,

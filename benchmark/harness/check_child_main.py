@@ -29,7 +29,7 @@ from benchmark.harness.submission import (
     digest_files,
     load_factory,
 )
-from benchmark.harness.warm_up import has_own_kernels, warm_up_in_process
+from benchmark.harness.warm_up import has_own_kernels, python_code, warm_up_in_process
 from benchmark.sim.episode import (
     EpisodeResult,
     EpisodeSpec,
@@ -109,7 +109,7 @@ def child_main() -> None:
             _send(out, {"entry": f"{where}: importing it raised {describe(exc)}"})
             return
         _send(out, {"entry": None})
-        if has_own_kernels(job.folder, digest_files(job.folder)):
+        if has_own_kernels(python_code(job.folder, digest_files(job.folder))):
             warm_up_in_process(factory, job.specs[0], SETUP_TIMEOUT_S)
         with DecisionTimer(job.decision_timeout) as timer:
             episodes = [run_episode(factory, spec, timer=timer) for spec in job.specs]

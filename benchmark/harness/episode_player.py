@@ -13,7 +13,7 @@ from benchmark.dataset import Dataset, load_dataset
 from benchmark.harness.records import CompactTrajectory, EpisodeLine, RunOptions
 from benchmark.harness.run_plan import line_key
 from benchmark.harness.submission import digest_files, load_factory
-from benchmark.harness.warm_up import has_own_kernels, warm_up_in_process
+from benchmark.harness.warm_up import has_own_kernels, python_code, warm_up_in_process
 from benchmark.sim.episode import EpisodeResult, EpisodeSpec, run_episode
 from benchmark.sim.metrics import episode_metrics
 from benchmark.sim.schedule import EpisodeKey
@@ -105,7 +105,7 @@ class EpisodePlayer:
             self._factory = with_training_run(
                 load_factory(self.folder, self.entry_point), self.options.training_run
             )
-            if has_own_kernels(self.folder, digest_files(self.folder)):
+            if has_own_kernels(python_code(self.folder, digest_files(self.folder))):
                 warm_up_in_process(self._factory, spec, self.options.setup_timeout)
             self._timer = DecisionTimer(self.options.decision_timeout).__enter__()
         return run_episode(self._factory, spec, timer=self._timer)

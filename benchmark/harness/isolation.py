@@ -33,7 +33,7 @@ from benchmark.harness.robot_sandbox import END_TIMEOUT_S, LateAnswer, RobotSand
 from benchmark.harness.sandbox import Limits, require_sandbox
 from benchmark.harness.sandbox_files import numba_seed, seed_caches, stage_submission
 from benchmark.harness.submission import digest_files
-from benchmark.harness.warm_up import has_own_kernels, warm_up_spec
+from benchmark.harness.warm_up import has_own_kernels, python_code, warm_up_spec
 from benchmark.sim.episode import (
     EpisodeResult,
     EpisodeSpec,
@@ -126,9 +126,7 @@ class IsolatedRunner:
         Path(self._stage.name).chmod(0o755)
         self.seed = numba_seed(self.folder, Path(self._stage.name) / "numba")
         self._copies: list[Path] = []
-        code = "\n".join(
-            (self.folder / p).read_text(errors="replace") for p in self.files if p.suffix == ".py"
-        )
+        code = python_code(self.folder, self.files)
         # What each policy host loads before it forks an episode's process, so that no episode
         # pays for it: PyTorch, the public kernels (about 1 s of CPU a sandbox: numba). Read off
         # the code's text; a policy that hides its use only loads them in every episode.
@@ -139,7 +137,7 @@ class IsolatedRunner:
         self.sandboxes: list[RobotSandbox] = []
         self.outputs: dict[int, str] = {}
         self._stalled = 0
-        self._warm = has_own_kernels(self.folder, self.files)
+        self._warm = has_own_kernels(code)
         """Whether the submission has numba kernels of its own, compiled by a warm-up episode."""
 
     def __enter__(self) -> IsolatedRunner:

@@ -28,12 +28,15 @@ _SEED = 20261223
 """The warm-up map's and policies' seed: fixed, so every run warms up on the same episode."""
 
 
-def has_own_kernels(folder: Path, files: Iterable[Path]) -> bool:
-    """Whether the submission's Python files (``files``, relative to ``folder``) use numba:
-    read off the text, so a submission that hides it compiles inside its first decision."""
-    return any(
-        "numba" in (folder / p).read_text(errors="replace") for p in files if p.suffix == ".py"
-    )
+def python_code(folder: Path, files: Iterable[Path]) -> str:
+    """The text of the submission's Python files (``files``, relative to ``folder``)."""
+    return "\n".join((folder / p).read_text(errors="replace") for p in files if p.suffix == ".py")
+
+
+def has_own_kernels(code: str) -> bool:
+    """Whether the submission's Python code (:func:`python_code`) uses numba: read off the
+    text, so a submission that hides it compiles inside its first decision."""
+    return "numba" in code
 
 
 def warm_up_spec(spec: EpisodeSpec) -> EpisodeSpec:
