@@ -1,155 +1,160 @@
-"""MAPPO's training with TorchRL (the ``marl`` extra): the same seed gives the same weights, a
-resumed run continues bit for bit, the sampled directions honour the action mask, and the fast
-wrapper's steps equal TorchRL's own ``PettingZooWrapper``'s. Skipped without TorchRL, unless
-``CI`` is set (CI installs the extra), where a missing TorchRL fails."""
+"""MAPPO's training on the batched environment: the same seed gives the same weights, a run
+killed between checkpoints resumes bit for bit, the recurrent and IPPO settings train, the run
+stops once its validation curve has flattened and ships its best candidate, and GAE and the
+value normaliser compute what they claim."""
 
 from __future__ import annotations
 
-import os
+import csv
+from pathlib import Path
 
-import numpy as np
 import pytest
 import torch
 
-pytest.importorskip("pettingzoo")
+from benchmark.mappo import validation
+from benchmark.mappo.config import MappoConfig
+from benchmark.mappo.ppo import gae
+from benchmark.mappo.rollout import Rollout
+from benchmark.mappo.train import (
+    LAST_WEIGHTS,
+    LOG_NAME,
+    SELECTION_NAME,
+    TrainingError,
+    train,
+)
+from benchmark.mappo.validation import Validation
+from benchmark.mappo.value_norm import ValueNorm
+from benchmark.mappo.weights import WEIGHTS_NAME, load_weights
+
+TINY = MappoConfig(iterations=4, num_envs=2, rollout_steps=20, epochs=2, minibatches=2,
+                   hidden=16, layers=1, checkpoint_every=2, validate_every=2)  # fmt: skip
 
 
-def _require_torchrl() -> None:
-    try:
-        import tensordict  # noqa: F401
-        import torchrl  # noqa: F401
-    except ImportError as exc:
-        if os.environ.get("CI"):
-            pytest.fail(
-                f"CI is set but the 'marl' extra is missing ({exc}): pip install -e '.[marl]'"
-            )
-        pytest.skip(
-            f"TorchRL is not installed ({exc}): pip install -e '.[marl]'; set CI to require it",
-            allow_module_level=True,
-        )
+@pytest.fixture(autouse=True)
+def few_validation_episodes(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Three validation episodes instead of 160, so a tiny run validates in a second."""
+    every = validation.validation_keys
+    monkeypatch.setattr(validation, "validation_keys", lambda ds: every(ds)[::53][:3])
 
 
-_require_torchrl()
-pytestmark = pytest.mark.slow
-
-from tensordict import assert_close  # noqa: E402
-from torchrl.envs.libs.pettingzoo import PettingZooWrapper  # noqa: E402
-
-from benchmark.envs.exploration import ExplorationEnv  # noqa: E402
-from benchmark.mappo.config import MappoConfig  # noqa: E402
-from benchmark.mappo.torchrl_parts import ACTION, MASK, OPEN  # noqa: E402
-from benchmark.mappo.train import LOG_NAME, Trainer, TrainingError, train  # noqa: E402
-from benchmark.mappo.weights import WEIGHTS_NAME  # noqa: E402
-from benchmark.mappo.wrapper import FastPettingZooWrapper  # noqa: E402
-
-TINY = MappoConfig(iterations=4, frames_per_batch=120, epochs=2, minibatch_size=60, hidden=16,
-                   depth=1, checkpoint_every=2)  # fmt: skip
+def _rows(path: Path) -> list[dict[str, str]]:
+    """The log's rows without the wall-clock column (the only one that may differ)."""
+    with path.open() as f:
+        return [{k: v for k, v in row.items() if k != "seconds"} for row in csv.DictReader(f)]
 
 
-def _weights(folder) -> bytes:
-    return (folder / WEIGHTS_NAME).read_bytes()
+def _state(folder: Path) -> dict[str, torch.Tensor]:
+    return load_weights(folder / LAST_WEIGHTS)[1].state_dict()
 
 
-def test_the_same_seed_gives_the_same_weights_and_another_seed_others(tmp_path) -> None:
-    train(TINY, tmp_path / "a", seed=3)
-    train(TINY, tmp_path / "b", seed=3)
-    train(TINY, tmp_path / "c", seed=4)
-    assert _weights(tmp_path / "a") == _weights(tmp_path / "b")
-    assert (tmp_path / "a" / LOG_NAME).read_text() == (tmp_path / "b" / LOG_NAME).read_text()
-    assert _weights(tmp_path / "a") != _weights(tmp_path / "c")
-    rows = (tmp_path / "a" / LOG_NAME).read_text().splitlines()
-    assert len(rows) == 1 + TINY.iterations
+def _same(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
-def test_a_resumed_run_continues_bit_for_bit(tmp_path) -> None:
+def test_the_same_seed_gives_the_same_weights_and_another_seed_others(tmp_path: Path) -> None:
+    for name, seed in (("a", 3), ("b", 3), ("c", 4)):
+        train(TINY, tmp_path / name, seed=seed)
+    assert _same(_state(tmp_path / "a"), _state(tmp_path / "b"))
+    assert _rows(tmp_path / "a" / LOG_NAME) == _rows(tmp_path / "b" / LOG_NAME)
+    assert not _same(_state(tmp_path / "a"), _state(tmp_path / "c"))
+    rows = _rows(tmp_path / "a" / LOG_NAME)
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3, 4]
+    assert int(rows[-1]["frames"]) == 4 * 2 * 20
+    assert [int(r["iteration"]) for r in _rows(tmp_path / "a" / SELECTION_NAME)] == [2, 4]
+
+
+def test_a_run_killed_between_checkpoints_resumes_bit_for_bit(tmp_path: Path) -> None:
     train(TINY, tmp_path / "whole", seed=5)
-    # Stopped at its checkpoint by a config of 2 iterations, resumed by one of 4.
-    train(TINY.model_copy(update={"iterations": 2}), tmp_path / "parts", seed=5)
-    with (tmp_path / "parts" / LOG_NAME).open("a") as f:
-        f.write("2,240,half a row written when it was killed")  # dropped on resume
-    train(TINY, tmp_path / "parts", seed=5, resume=True)
-    assert _weights(tmp_path / "whole") == _weights(tmp_path / "parts")
-    whole = (tmp_path / "whole" / LOG_NAME).read_text()
-    assert whole == (tmp_path / "parts" / LOG_NAME).read_text()
+
+    def kill_after_three(done: int, total: int, row: dict) -> None:
+        if done == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(TINY, tmp_path / "cut", seed=5, progress=kill_after_three)
+    assert len(_rows(tmp_path / "cut" / LOG_NAME)) == 3  # the checkpoint is iteration 2's
+    train(TINY, tmp_path / "cut", seed=5, resume=True)
+    assert _same(_state(tmp_path / "whole"), _state(tmp_path / "cut"))
+    for name in (LOG_NAME, SELECTION_NAME):
+        assert _rows(tmp_path / "whole" / name) == _rows(tmp_path / "cut" / name)
+    shipped = [load_weights(tmp_path / f / WEIGHTS_NAME)[1].state_dict() for f in ("whole", "cut")]
+    assert _same(*shipped)
 
 
-def test_a_run_is_not_overwritten_and_resume_checks_seed_and_config(tmp_path) -> None:
-    train(TINY, tmp_path / "r", seed=1, iterations=2)
-    with pytest.raises(TrainingError, match="holds a training run"):
-        train(TINY, tmp_path / "r", seed=1)
-    with pytest.raises(TrainingError, match="field 'seed' is 1, not 2"):
-        train(TINY, tmp_path / "r", seed=2, resume=True)
+def test_a_run_refuses_to_overwrite_and_a_resume_another_configuration(tmp_path: Path) -> None:
+    train(TINY.model_copy(update={"iterations": 2}), tmp_path, seed=0)
+    with pytest.raises(TrainingError, match="holds a training run: pass --resume"):
+        train(TINY, tmp_path, seed=0)
+    with pytest.raises(TrainingError, match="field 'seed' is 0, not 1"):
+        train(TINY, tmp_path, seed=1, resume=True)
     with pytest.raises(TrainingError, match="field 'config' differs"):
-        train(TINY.model_copy(update={"lr": 1e-3}), tmp_path / "r", seed=1, resume=True)
+        train(TINY.model_copy(update={"lr": 1e-3}), tmp_path, seed=0, resume=True)
+    train(TINY, tmp_path, seed=0, resume=True)  # a longer run of the same configuration
+    assert len(_rows(tmp_path / LOG_NAME)) == 4
 
 
-def test_sampled_directions_honour_the_action_mask(tmp_path) -> None:
-    trainer = Trainer(TINY.model_copy(update={"frames_per_batch": 400}), tmp_path, seed=0)
-    data = next(trainer._batches)
-    actions, masks, open_ = data.get(ACTION), data.get(MASK), data.get(OPEN)
-    chosen = torch.gather(open_, -1, actions[..., None])
-    assert chosen.all()
-    some_open = masks.any(dim=-1)
-    assert torch.gather(masks, -1, actions[..., None])[some_open].all()
-    assert (actions[~some_open] == 0).all()  # nothing open: direction 0, which stays
-    assert len(torch.unique(actions)) > 3
+@pytest.mark.parametrize("update", [{"recurrent": True, "chunk_length": 5},
+                                    {"centralised_critic": False}])  # fmt: skip
+def test_the_recurrent_and_ippo_settings_train(tmp_path: Path, update: dict) -> None:
+    config = TINY.model_copy(update={**update, "iterations": 2})
+    trainer = train(config, tmp_path, seed=2)
+    meta, actor = load_weights(tmp_path / WEIGHTS_NAME)
+    assert meta["recurrent"] is config.recurrent
+    assert (actor.trunk.gru is not None) == config.recurrent
+    assert trainer.critic.trunk.mlp[1].in_features == (2052 if not config.centralised_critic
+                                                       else 2052 + 3 * 24)  # fmt: skip
+    rows = _rows(tmp_path / LOG_NAME)
+    assert all(float(r["entropy"]) > 0 for r in rows)
 
 
-def test_the_fast_wrapper_steps_exactly_as_torchrls_own() -> None:
-    def make(cls: type) -> PettingZooWrapper:
-        env = ExplorationEnv(observation_format="flat", action_format="directions",
-                             reward="explore-team")  # fmt: skip
-        return cls(env, categorical_actions=True, seed=11)
-
-    ours, theirs = make(FastPettingZooWrapper), make(PettingZooWrapper)
-    rng = np.random.default_rng(2)
-    ended = 0
-    for _ in range(2):
-        a, b = ours.reset(), theirs.reset()
-        assert_close(a, b)
-        while True:
-            mask = b.get(MASK).numpy()
-            action = torch.tensor([rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in mask])
-            a.set(ACTION, action)
-            b.set(ACTION, action.clone())
-            a, b = ours.step(a), theirs.step(b)
-            assert_close(a, b)
-            if bool(b.get(("next", "done"))):
-                ended += 1
-                break
-            a, b = a.get("next"), b.get("next")
-    assert ended == 2
+def test_a_recurrent_run_needs_whole_chunks(tmp_path: Path) -> None:
+    with pytest.raises(TrainingError, match=r"rollout_steps \(20\) must be a multiple"):
+        train(TINY.model_copy(update={"recurrent": True, "chunk_length": 7}), tmp_path, seed=0)
 
 
-def test_the_command_trains_ships_and_compares_a_copy_of_the_submission(tmp_path) -> None:
-    import hashlib
-    import shutil
+def test_a_flat_validation_curve_stops_the_run_and_the_best_candidate_ships(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    scores = iter([200.0, 150.0, 160.0, 155.0, 151.0, 140.0])
+    monkeypatch.setattr("benchmark.mappo.train.validate",
+                        lambda actor, config: Validation(3, next(scores), 0.0, 1.0))  # fmt: skip
+    config = TINY.model_copy(update={"iterations": 40, "validate_every": 1, "patience": 3})
+    trainer = train(config, tmp_path, seed=1)
+    assert trainer.iteration == 5  # best at 2, then 3 validations without a better one
+    assert trainer.best == (150.0, 2)
+    shipped = (tmp_path / WEIGHTS_NAME).read_bytes()
+    assert shipped == trainer.snapshot(2).read_bytes() != trainer.snapshot(5).read_bytes()
 
-    from typer.testing import CliRunner
 
-    from benchmark import PACKAGE_ROOT
-    from benchmark.cli.app import app
-    from benchmark.harness.submission import load_submission
-    from benchmark.mappo.compare import compare
+def _rollout(rewards: list[float], dones: list[bool]) -> Rollout:
+    t = len(rewards)
+    r = torch.tensor(rewards).reshape(t, 1, 1)
+    empty = torch.zeros(t, 1, 1)
+    return Rollout(inputs=empty, masks=empty, actions=empty.long(), log_probs=empty,
+                   values=empty, rewards=r, dones=torch.tensor(dones).reshape(t, 1),
+                   starts=torch.zeros(t, 1, dtype=torch.bool), last_values=torch.zeros(1, 1),
+                   actor_states=empty, critic_states=empty, episodes=[])  # fmt: skip
 
-    sub = tmp_path / "mappo"
-    shutil.copytree(PACKAGE_ROOT / "baselines" / "mappo", sub,
-                    ignore=shutil.ignore_patterns("training", "__pycache__"))  # fmt: skip
-    track = sub / "usar-v1"
-    (track / "training.toml").write_text(
-        'algorithm = "mappo"\niterations = 2\nframes_per_batch = 100\nepochs = 1\n'
-        "minibatch_size = 50\nhidden = 8\ndepth = 1\n"
-    )
-    result = CliRunner().invoke(app, ["train", str(sub), "--dataset", "usar-v1", "--seed", "0",
-                                      "--out", str(tmp_path / "cli"), "--ship"])  # fmt: skip
-    assert result.exit_code == 0, result.output
-    assert (track / "training" / "log.csv").read_bytes() == (
-        tmp_path / "cli" / LOG_NAME
-    ).read_bytes()
-    assert (track / "training" / "learning_curve.png").stat().st_size > 0
-    shipped = load_submission(sub)
-    digest = hashlib.sha256((track / WEIGHTS_NAME).read_bytes()).hexdigest()
-    assert shipped.manifest.files[f"usar-v1/{WEIGHTS_NAME}"] == digest
-    report = compare(track / WEIGHTS_NAME, maps=1)
-    assert report.episodes == 16 and [c.control for c in report.comparisons] == [
-        "random weights", "random direction"]  # fmt: skip
+
+def test_gae_with_lambda_and_gamma_one_sums_the_rewards_to_the_episodes_end() -> None:
+    rollout = _rollout([1.0, 2.0, 3.0, 4.0, 5.0], [False, True, False, False, False])
+    values = torch.zeros(5, 1, 1)
+    _, returns = gae(rollout, values, torch.full((1, 1), 10.0), 1.0, 1.0)
+    # Episode one ends at step 1; the second is cut by the batch and bootstrapped with 10.
+    assert returns[:, 0, 0].tolist() == [3.0, 2.0, 22.0, 19.0, 15.0]
+    discounted, _ = gae(rollout, values, torch.zeros(1, 1), 0.5, 1.0)
+    assert discounted[:, 0, 0].tolist() == [2.0, 2.0, 3 + 2 + 1.25, 4 + 2.5, 5.0]
+
+
+def test_the_value_normaliser_standardises_and_inverts() -> None:
+    norm = ValueNorm()
+    data = torch.tensor([-300.0, -100.0, -200.0])
+    for _ in range(5):
+        norm.update(data)
+    normalised = norm.normalise(data)
+    assert float(normalised.mean()) == pytest.approx(0.0, abs=1e-6)
+    assert float(normalised.std(unbiased=False)) == pytest.approx(1.0, rel=1e-4)
+    assert torch.allclose(norm.denormalise(normalised), data)
+    off = ValueNorm(enabled=False)
+    off.update(data)
+    assert torch.equal(off.normalise(data), data)

@@ -24,6 +24,7 @@ import numpy as np
 
 from benchmark.api.geometry import sight_table
 from benchmark.api.protocol import MOVES, corner_starts
+from benchmark.api.search import CARD
 from benchmark.api.sectors import N_DIRECTIONS
 from benchmark.dataset import Dataset, DatasetError
 from benchmark.envs.actions import STAY, resolve_directions
@@ -143,15 +144,23 @@ class BatchedExplorationEnv:
     # ------------------------------------------------------------------------------ episodes
 
     def reset(
-        self, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None
+        self,
+        seed: int | Sequence[int] | None = None,
+        options: dict[str, Any] | Sequence[dict[str, Any]] | None = None,
     ) -> tuple[Any, dict[str, Any]]:
         """Draw a new episode in every slot: slot k from ``default_rng(seed + k)`` (or
         ``seed[k]`` given K seeds), or, unseeded, from its generator so far (seeded from OS
-        entropy on first use). ``options`` fix parts of the episode as in ExplorationEnv."""
+        entropy on first use). ``options`` fix parts of the episode as in ExplorationEnv, the
+        same for every slot, or K of them, one per slot (a frozen episode each, for example)."""
         if seed is not None:
             self.rngs = [np.random.default_rng(s) for s in self._slot_seeds(seed)]
-        for slot in range(self.num_envs):
-            self._reset_slot(slot, options)
+        per_slot = options if isinstance(options, Sequence) else [options] * self.num_envs
+        if len(per_slot) != self.num_envs:
+            raise ValueError(
+                f"options must be one dict or {self.num_envs} (one per slot), got {len(per_slot)}"
+            )
+        for slot, slot_options in enumerate(per_slot):
+            self._reset_slot(slot, slot_options)
         self.final = None
         self._count(self.slots.everywhere)
         return self._observations(), self._infos()
@@ -284,6 +293,14 @@ class BatchedExplorationEnv:
         if isinstance(stacked, dict):
             return {**stacked, "action_mask": masks}
         return {"observation": stacked, "action_mask": masks}
+
+    def sector_distances(self) -> np.ndarray:
+        """float64[K, N, 8]: each sector's nearest frontier's path distance on the robot's own
+        map, inf where the sector is masked; what :func:`benchmark.api.sectors.sector_targets`
+        gives (the same integer costs over ``search.CARD``)."""
+        best = self.slots.best
+        costs = (best // (self.shape[0] * self.shape[1])).astype(np.float64) / CARD
+        return np.where(best == _OPEN_NONE, np.inf, costs)
 
     def action_masks(self) -> np.ndarray:
         """int8[K, N, 8]: 1 where a sector holds a frontier reachable on the robot's own map

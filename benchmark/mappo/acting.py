@@ -1,13 +1,10 @@
-"""MAPPO as benchmark policies: each robot, every step, picks a direction (drawn from its
-actor's distribution over the allowed ones, as in training; or the most likely one; or, as a
-control, a uniform choice among the allowed ones) and heads for that sector's frontier target,
-exactly as the environment's ``directions`` actions route it; and a submission's shipped weights
-chosen per dataset.
-
-The shipped policy samples: a memoryless actor that always takes its most likely direction can
-walk back and forth between two cells whose best sectors point at each other for the rest of
-the episode, which the trained distribution's spread avoids (``baselines/mappo/README.md``
-gives both). Every draw comes from the robot's own generator, so an episode replays exactly."""
+"""MAPPO as benchmark policies: each robot, every step, reads its input (the egocentric image
+and its sector numbers, :mod:`benchmark.mappo.features`), advances the shared actor (its
+recurrent state too, if it has one) and picks a direction: the most likely open one (the
+shipped policy, as the validation that chose the weights plays), or, for comparisons, one drawn
+from the actor's distribution or uniformly among the open ones with the robot's own generator;
+then it heads for that sector's frontier target, exactly as the environment's ``directions``
+actions route it. The robot remembers the sector it took, which the next input holds."""
 
 from __future__ import annotations
 
@@ -18,58 +15,76 @@ import numpy as np
 import torch
 
 from benchmark.api.policy import Action, Observation, Policy, PolicyFactory, RobotContext
-from benchmark.dme_drl.acting import track_weights
 from benchmark.harness.submission import read_manifest
-from benchmark.mappo.inputs import DecisionInput, decision_input
-from benchmark.mappo.model import Actor, best_direction, sample_direction
+from benchmark.learning.tracks import track_weights
+from benchmark.mappo.features import NO_DIRECTION, decision_input, radius_of
+from benchmark.mappo.model import Actor, masked_logits
 from benchmark.mappo.weights import load_weights
 
-Chooser = Callable[[DecisionInput], int]
+Chooser = Callable[[torch.Tensor, np.ndarray], int]
+"""A direction from the actor's logits [8] and the robot's mask (at least one sector open)."""
 
 
 class MappoRobot:
     """One robot: a fresh decision every step, as in training (no target is held)."""
 
-    def __init__(self, choose: Chooser) -> None:
-        self.choose = choose
+    def __init__(self, actor: Actor, choose: Chooser) -> None:
+        self.actor, self.choose = actor, choose
+        self.radius = radius_of(actor.inputs)
+        self.last = NO_DIRECTION
+        self.state = torch.zeros(1, actor.trunk.hidden)
+        self.first = True
 
     def act(self, obs: Observation) -> Action:
-        inputs = decision_input(obs)
+        inputs = decision_input(obs, self.last, self.radius)
+        with torch.no_grad():
+            x = torch.from_numpy(inputs.values)[None, None]
+            logits, self.state = self.actor(x, self.state, torch.tensor([[self.first]]))
+        self.first = False
         if not inputs.mask.any():
-            return Action.stay()  # no reachable frontier: every direction stays (the env's rule)
-        target = inputs.targets[self.choose(inputs)]
+            self.last = NO_DIRECTION  # no reachable frontier: every direction stays (the env's)
+            return Action.stay()
+        self.last = self.choose(logits[0, 0], inputs.mask)
+        target = inputs.targets[self.last]
         assert target is not None
         return Action.to(target)
 
 
-def actor_factory(actor: Actor) -> PolicyFactory:
-    """Every robot draws its direction from the shared actor's distribution, with its own
-    generator (the shipped policy)."""
-    torch.set_num_threads(1)  # one small decision at a time: more threads only add overhead
-
-    def make(ctx: RobotContext) -> MappoRobot:
-        rng = ctx.rng
-        return MappoRobot(lambda i: sample_direction(actor, i.observation, i.mask, rng))
-
-    return make
+def _greedy(logits: torch.Tensor, mask: np.ndarray) -> int:
+    return int(torch.argmax(masked_logits(logits, torch.from_numpy(mask))))
 
 
 def greedy_factory(actor: Actor) -> PolicyFactory:
-    """Every robot takes the shared actor's most likely allowed direction."""
+    """Every robot takes the shared actor's most likely open direction (the shipped policy)."""
+    torch.set_num_threads(1)  # one small decision at a time: more threads only add overhead
+    return lambda ctx: MappoRobot(actor, _greedy)
+
+
+def sampling_factory(actor: Actor) -> PolicyFactory:
+    """Every robot draws its direction from the actor's distribution over the open sectors,
+    with its own generator."""
     torch.set_num_threads(1)
 
     def make(ctx: RobotContext) -> MappoRobot:
-        return MappoRobot(lambda i: best_direction(actor, i.observation, i.mask))
+        rng = ctx.rng
+
+        def draw(logits: torch.Tensor, mask: np.ndarray) -> int:
+            probs = torch.softmax(masked_logits(logits, torch.from_numpy(mask)).double(), 0)
+            p = probs.numpy()
+            return int(rng.choice(len(p), p=p / p.sum()))
+
+        return MappoRobot(actor, draw)
 
     return make
 
 
-def random_direction_factory() -> PolicyFactory:
-    """Each step a uniform choice among the allowed directions, from the robot's generator."""
+def random_direction_factory(actor: Actor) -> PolicyFactory:
+    """Each step a uniform choice among the open directions, from the robot's generator (the
+    actor only carries its input's size)."""
 
     def make(ctx: RobotContext) -> MappoRobot:
         rng = ctx.rng
-        return MappoRobot(lambda i: int(rng.choice(np.flatnonzero(i.mask))))
+        return MappoRobot(actor, lambda _logits, mask: int(rng.choice(np.flatnonzero(mask))))
 
     return make
 
@@ -85,12 +100,11 @@ def shipped_factory(folder: Path) -> PolicyFactory:
         weights = track_weights(folder, table, ctx.dataset)
         if weights not in loaded:
             meta, actor = load_weights(weights)
-            loaded[weights] = meta, actor_factory(actor)
+            loaded[weights] = meta, greedy_factory(actor)
         meta, factory = loaded[weights]
-        if meta["n_robots"] != ctx.n_robots or tuple(meta["shape"]) != tuple(ctx.shape):
+        if meta["n_robots"] != ctx.n_robots:  # any map size: the input does not depend on it
             raise ValueError(
-                f"{weights}: trained for {meta['n_robots']} robots on {meta['shape']} maps, "
-                f"not {ctx.n_robots} on {list(ctx.shape)}"
+                f"{weights}: trained for {meta['n_robots']} robots, not {ctx.n_robots}"
             )
         return factory(ctx)
 

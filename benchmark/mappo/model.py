@@ -1,31 +1,105 @@
-"""MAPPO's actor: one MLP shared by every robot (parameter sharing), plain PyTorch, so the shipped
-policy runs without TorchRL. It reads the robot's ``flat`` observation, each number scaled by the
-bound of its observation space (the image planes are 0/1 already; positions reach 19, steps 300)
-and the direction mask, and gives 8 direction logits. The critic, used only in training, is
-TorchRL's ``MultiAgentMLP`` (``benchmark.mappo.torchrl_parts``)."""
+"""MAPPO's networks, plain PyTorch, so that the shipped actor runs without any training code.
+
+Both are the paper's MLP (Yu et al. 2022): the input normalised by a LayerNorm (its "feature
+normalisation", here without a learned gain and bias, which the next layer absorbs), then
+``layers`` of Linear, ReLU and LayerNorm, orthogonal weights; optionally a GRU after them
+(rMAPPO). The actor, shared by every robot, gives 8 direction logits (the last layer's gain
+0.01, so it starts near uniform over the open sectors); the critic one value. Every network
+takes a sequence, ``[L, B, ...]`` with the recurrent state at its start and where episodes
+start in it; the MLP ignores both, so one training code serves the two.
+"""
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 from torch import nn
 
 from benchmark.api.sectors import N_DIRECTIONS
 
 LAST_GAIN = 0.01
-"""The output layer starts small, so the untrained actor is near uniform over the open sectors
-(the usual PPO initialisation)."""
+"""The actor's output layer gain (the paper's ``gain``)."""
 
 
-def input_scale(shape: tuple[int, int], n_robots: int, t_max: int) -> torch.Tensor:
-    """float32[L]: one over each flat number's largest magnitude (1 where the bound is 0 or 1),
-    from the env's own observation space (training and the untrained control only: a shipped
-    actor's scale is in its weights, and the policy process has no env)."""
-    from benchmark.envs.arrays import flat_space
+def _init(layer: nn.Linear, gain: float, generator: torch.Generator | None) -> nn.Linear:
+    nn.init.orthogonal_(layer.weight, gain=gain, generator=generator)
+    nn.init.zeros_(layer.bias)
+    return layer
 
-    space = flat_space(shape, n_robots, t_max)
-    bound = np.maximum(np.maximum(np.abs(space.low), np.abs(space.high)), 1.0)
-    return torch.from_numpy((1.0 / bound).astype(np.float32))
+
+class Trunk(nn.Module):
+    """LayerNorm, ``layers`` x (Linear, ReLU, LayerNorm), then a GRU if ``recurrent``."""
+
+    def __init__(self, inputs: int, hidden: int, layers: int, recurrent: bool,
+                 generator: torch.Generator | None = None) -> None:  # fmt: skip
+        super().__init__()
+        gain = nn.init.calculate_gain("relu")
+        # The input's LayerNorm has no gain and bias of its own: the first Linear absorbs any
+        # per-input affine map exactly, and that LayerNorm's backward cost 2/3 of the actor's
+        # update (measured: 0.47 against 0.26 s for 14,400 inputs, one core).
+        parts: list[nn.Module] = [nn.LayerNorm(inputs, elementwise_affine=False)]
+        width = inputs
+        for _ in range(layers):
+            parts += [_init(nn.Linear(width, hidden), gain, generator), nn.ReLU(),
+                      nn.LayerNorm(hidden)]  # fmt: skip
+            width = hidden
+        self.mlp = nn.Sequential(*parts)
+        self.hidden = hidden
+        self.gru: nn.GRUCell | None = None
+        if recurrent:
+            self.gru = nn.GRUCell(hidden, hidden)
+            for weight in (self.gru.weight_ih, self.gru.weight_hh):
+                nn.init.orthogonal_(weight, generator=generator)
+            nn.init.zeros_(self.gru.bias_ih)
+            nn.init.zeros_(self.gru.bias_hh)
+            self.gru_norm = nn.LayerNorm(hidden)
+
+    def forward(
+        self, x: torch.Tensor, state: torch.Tensor, starts: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``x`` [L, B, inputs], ``state`` [B, hidden] before the first step, ``starts`` bool
+        [L, B] (an episode starts there: the state is zeroed first). Returns [L, B, hidden] and
+        the state after the last step."""
+        out = self.mlp(x)
+        if self.gru is None:
+            return out, state
+        steps = []
+        for t in range(out.shape[0]):
+            state = self.gru(out[t], state * (~starts[t]).to(state.dtype)[:, None])
+            steps.append(state)
+        return self.gru_norm(torch.stack(steps)), state
+
+
+class Actor(nn.Module):
+    """Direction logits (unmasked: the distribution or the argmax applies the mask)."""
+
+    def __init__(self, inputs: int, hidden: int, layers: int, recurrent: bool = False,
+                 generator: torch.Generator | None = None) -> None:  # fmt: skip
+        super().__init__()
+        self.inputs = inputs
+        self.trunk = Trunk(inputs, hidden, layers, recurrent, generator)
+        self.head = _init(nn.Linear(hidden, N_DIRECTIONS), LAST_GAIN, generator)
+
+    def forward(
+        self, x: torch.Tensor, state: torch.Tensor, starts: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        out, state = self.trunk(x, state, starts)
+        return self.head(out), state
+
+
+class Critic(nn.Module):
+    """One value per robot, in the value normaliser's units."""
+
+    def __init__(self, inputs: int, hidden: int, layers: int, recurrent: bool = False,
+                 generator: torch.Generator | None = None) -> None:  # fmt: skip
+        super().__init__()
+        self.trunk = Trunk(inputs, hidden, layers, recurrent, generator)
+        self.head = _init(nn.Linear(hidden, 1), 1.0, generator)
+
+    def forward(
+        self, x: torch.Tensor, state: torch.Tensor, starts: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        out, state = self.trunk(x, state, starts)
+        return self.head(out)[..., 0], state
 
 
 def open_mask(mask: torch.Tensor) -> torch.Tensor:
@@ -39,48 +113,7 @@ def open_mask(mask: torch.Tensor) -> torch.Tensor:
     return mask | (none & first)
 
 
-class Actor(nn.Module):
-    """Direction logits from a robot's flat observation and its mask (unmasked logits: the
-    distribution or the argmax applies the mask)."""
-
-    scale: torch.Tensor
-
-    def __init__(self, scale: torch.Tensor, hidden: int, depth: int) -> None:
-        super().__init__()
-        self.register_buffer("scale", scale.clone())
-        layers: list[nn.Module] = []
-        width = len(scale) + N_DIRECTIONS
-        for _ in range(depth):
-            layers += [nn.Linear(width, hidden), nn.Tanh()]
-            width = hidden
-        last = nn.Linear(width, N_DIRECTIONS)
-        with torch.no_grad():
-            last.weight.mul_(LAST_GAIN)
-            last.bias.zero_()
-        self.net = nn.Sequential(*layers, last)
-
-    def forward(self, observation: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        x = torch.cat([observation * self.scale, mask.to(observation.dtype)], dim=-1)
-        return self.net(x)
-
-
-def masked_logits(actor: Actor, observation: np.ndarray, mask: np.ndarray) -> torch.Tensor:
-    """float32[8]: the actor's logits, -inf where the sector is closed (as ``open_mask``)."""
-    with torch.no_grad():
-        m = torch.from_numpy(np.asarray(mask))
-        logits = actor(torch.from_numpy(observation)[None], m[None])[0]
-        return logits.masked_fill(~open_mask(m), -torch.inf)
-
-
-def best_direction(actor: Actor, observation: np.ndarray, mask: np.ndarray) -> int:
-    """The actor's most likely allowed direction (the caller stays if no sector is open)."""
-    return int(torch.argmax(masked_logits(actor, observation, mask)))
-
-
-def sample_direction(
-    actor: Actor, observation: np.ndarray, mask: np.ndarray, rng: np.random.Generator
-) -> int:
-    """A direction drawn from the actor's distribution over the open sectors, as in training
-    (``MaskedCategorical``), with ``rng``."""
-    probs = torch.softmax(masked_logits(actor, observation, mask).double(), dim=0).numpy()
-    return int(rng.choice(N_DIRECTIONS, p=probs / probs.sum()))
+def masked_logits(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Logits with closed sectors at a large negative value (finite, so that the entropy's
+    ``p log p`` is 0 there, not NaN)."""
+    return logits.masked_fill(~open_mask(mask), -1e9)

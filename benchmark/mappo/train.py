@@ -1,17 +1,21 @@
-"""MAPPO's training loop with TorchRL: a ``Collector`` gathers a batch of team steps
-with the shared actor sampling the masked directions, GAE gives the advantages from the
-centralised critic, ``ClipPPOLoss`` is minimised over shuffled minibatches for a few epochs, and
-the next batch is collected with the updated actor. Checkpoints and resume as DME-DRL's.
+"""MAPPO's training run: collect a batch from K fresh episodes of the batched environment
+(:mod:`benchmark.mappo.rollout`), update actor and critic on it (:mod:`benchmark.mappo.ppo`),
+and every ``validate_every`` iterations play the validation episodes greedily
+(:mod:`benchmark.mappo.validation`), keeping that actor as a candidate. The run stops after
+``iterations``, or once ``patience`` validations in a row have not bettered the best; the
+shipped weights are the best candidate by DME-DRL's rule (lowest mean validation steps, ties to
+the earlier).
 
-Every random number comes from the run's seed: the networks' initial weights, the episodes (the
-env's generator, seeded once; every reset draws from it), the actions sampled and the minibatch
-order (PyTorch's global generator, which TorchRL's distributions draw from). Every batch starts
-with fresh episodes (the collector's ``reset_at_each_iter``), so between two iterations the
-whole state of a run is the networks, the optimiser and those two generators: a checkpoint
-holds them and a resumed run continues bit for bit (``tests/test_mappo_training.py``).
+Every random number comes from the run's seed: the networks' initial weights, the episodes
+(each batch's K seeds drawn from one generator) and the directions sampled and the minibatch
+order (one CPU generator, whatever the device). Every batch starts with fresh episodes, so
+between two iterations a run's whole state is its networks, optimisers, value statistics,
+those generators and the selection so far: a checkpoint holds them and a resumed run
+continues bit for bit (``tests/test_mappo_training.py``).
 
-The output folder holds ``log.csv`` (one row per iteration), ``checkpoint/`` (written
-atomically) and ``weights.pt`` (the shared actor, what a submission ships).
+The output folder holds ``log.csv`` (one row per iteration), ``selection.csv`` (one per
+validation), ``snapshots/`` (each candidate's actor), ``checkpoint/`` (written atomically),
+``weights.pt`` (the chosen actor, what a submission ships) and ``weights-last.pt``.
 """
 
 from __future__ import annotations
@@ -20,7 +24,6 @@ import csv
 import json
 import os
 import time
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -28,27 +31,26 @@ from typing import Any
 import numpy as np
 import torch
 
-from benchmark import checkpoints
+from benchmark.learning import checkpoints
 from benchmark.mappo.config import MappoConfig
-from benchmark.mappo.extra import require_marl
-from benchmark.mappo.model import Actor, input_scale
+from benchmark.mappo.features import SECTOR_FEATURES, input_size
+from benchmark.mappo.model import Actor, Critic
+from benchmark.mappo.ppo import STATS, update
+from benchmark.mappo.rollout import Collector
+from benchmark.mappo.validation import Validation, validate
+from benchmark.mappo.value_norm import ValueNorm
 from benchmark.mappo.weights import WEIGHTS_NAME, save_weights
 
 LOG_NAME = "log.csv"
-LOSSES = ("loss_objective", "loss_critic", "loss_entropy", "entropy", "kl_approx",
-          "clip_fraction", "explained_variance")  # fmt: skip
-LOG_FIELDS = ("iteration", "frames", "episodes", "completed", "steps", "team_reward",
-              "coverage", *LOSSES)  # fmt: skip
-
-QUIET = (
-    "PettingZoo in TorchRL is tested",  # it is tested here, on this env, with PettingZoo 1.28
-    "size_average and reduce args",  # inside PyTorch's smooth_l1, called by TorchRL
-    "You requested advantage normalization",  # normalised over robots too, as intended
-)
-"""TorchRL's warnings that say nothing about this run, silenced while it trains."""
+SELECTION_NAME = "selection.csv"
+SNAPSHOTS = "snapshots"
+LAST_WEIGHTS = "weights-last.pt"
+LOG_FIELDS = ("iteration", "frames", "episodes", "completed", "steps", "score_return",
+              "coverage", *STATS, "seconds")  # fmt: skip
+SELECTION_FIELDS = ("iteration", "episodes", "steps", "distance", "completed")
 
 Progress = Callable[[int, int, dict[str, Any]], None]
-"""Called after each iteration with (iterations done, iterations in all, its log row)."""
+"""Called after each iteration with (iterations done, iterations at most, its log row)."""
 
 
 class TrainingError(Exception):
@@ -60,103 +62,106 @@ def _seed_of(seq: np.random.SeedSequence) -> int:
 
 
 class Trainer:
-    def __init__(self, config: MappoConfig, out: Path, seed: int) -> None:
-        require_marl()
-        from torchrl.collectors import Collector
-
-        from benchmark.mappo import torchrl_parts as parts
-
+    def __init__(self, config: MappoConfig, out: Path, seed: int, device: str = "cpu") -> None:
+        if config.recurrent and config.rollout_steps % config.chunk_length:
+            raise TrainingError(f"rollout_steps ({config.rollout_steps}) must be a multiple of "
+                                f"chunk_length ({config.chunk_length})")  # fmt: skip
         self.config, self.out, self.seed = config, out, seed
+        self.device = torch.device(device)
         torch.set_num_threads(config.threads)
         init, episodes, sampling = np.random.SeedSequence(seed).spawn(3)
-        self.env = parts.make_env(config, _seed_of(episodes))
-        self.pz = self.env._env  # the ExplorationEnv, whose generator draws the episodes
-        n, shape, t_max = len(self.pz.possible_agents), self.pz.shape, self.pz.ds.rules.t_max
-        self.meta = {"algorithm": config.algorithm, "dataset": config.dataset,
-                     "shape": list(shape), "n_robots": n, "t_max": t_max,
-                     "hidden": config.hidden, "depth": config.depth,
-                     "observation_format": config.observation_format,
-                     "action_format": config.action_format}  # fmt: skip
-        torch.manual_seed(_seed_of(init))
-        scale = input_scale(shape, n, t_max)
-        self.actor = Actor(scale, config.hidden, config.depth)
-        self.critic = parts.CriticNet(scale, n, config)
-        self.policy = parts.make_policy(self.actor)
-        self.loss = parts.make_loss(self.policy, parts.make_critic(self.critic), config)
-        self.optim = torch.optim.Adam(self.loss.parameters(), lr=config.lr)
-        self.collector = Collector(
-            self.env, self.policy, frames_per_batch=config.frames_per_batch, total_frames=-1,
-            reset_at_each_iter=True,
-        )  # fmt: skip
-        self._batches = iter(self.collector)
-        # After the collector's own first reset and policy call, so that a resumed run, which
-        # sets both generators here from its checkpoint, starts from the same point.
-        torch.manual_seed(_seed_of(sampling))
-        self.iteration = 0
-        self.frames = 0
-        self.parts = parts
+        self.collector = Collector(config, self.device)
+        n = self.collector.n_robots
+        size = input_size(config.radius)
+        critic_size = size + (n * SECTOR_FEATURES if config.centralised_critic else 0)
+        weights = torch.Generator().manual_seed(_seed_of(init))
+        shape = (config.hidden, config.layers, config.recurrent, weights)
+        self.actor = Actor(size, *shape).to(self.device)
+        self.critic = Critic(critic_size, *shape).to(self.device)
+        self.optimisers = (
+            torch.optim.Adam(self.actor.parameters(), lr=config.lr, eps=config.adam_eps),
+            torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr, eps=config.adam_eps),
+        )
+        self.value_norm = ValueNorm(config.value_norm)
+        self.episode_rng = np.random.default_rng(episodes)
+        self.sampler = torch.Generator().manual_seed(_seed_of(sampling))
+        self.iteration = self.frames = 0
+        self.best: tuple[float, int] | None = None
+        """(mean validation steps, iteration) of the best candidate so far."""
+        self.since_best = 0
+        self.meta = {"algorithm": config.algorithm, "dataset": config.dataset, "n_robots": n,
+                     "radius": config.radius, "hidden": config.hidden,
+                     "layers": config.layers, "recurrent": config.recurrent}  # fmt: skip
 
     # ------------------------------------------------------------------------------ one round
 
     def iterate(self) -> dict[str, Any]:
         """Collect a batch, update on it, and return its log row."""
-        parts, c = self.parts, self.config
-        data = next(self._batches)
-        row = _episode_stats(data, parts.REWARD)
-        reward_key = ("next", *parts.REWARD)
-        data.set(reward_key, data.get(reward_key) * c.reward_scale)
-        with torch.no_grad():
-            self.loss.value_estimator(
-                data, params=self.loss.critic_network_params,
-                target_params=self.loss.target_critic_network_params,
-            )  # fmt: skip
-        flat = data.reshape(-1)
-        sums = dict.fromkeys(LOSSES, 0.0)
-        batches = 0
-        for _ in range(c.epochs):
-            order = torch.randperm(flat.shape[0])
-            for start in range(0, len(order), c.minibatch_size):
-                out = self.loss(flat[order[start : start + c.minibatch_size]])
-                total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
-                total.backward()
-                torch.nn.utils.clip_grad_norm_(self.loss.parameters(), c.max_grad_norm)
-                self.optim.step()
-                self.optim.zero_grad()
-                for name in LOSSES:
-                    if name in out.keys():  # noqa: SIM118 (a TensorDict refuses `in`)
-                        sums[name] += float(out[name].detach().mean())
-                batches += 1
-        self.collector.update_policy_weights_()
-        self.frames += int(data.numel())
+        started = time.monotonic()
+        seed = int(self.episode_rng.integers(1 << 62))
+        rollout = self.collector.collect(self.actor, self.critic, seed, self.sampler)
+        stats = update(self.actor, self.critic, self.optimisers, self.value_norm, rollout,
+                       self.config, self.sampler)  # fmt: skip
         self.iteration += 1
-        return {"iteration": self.iteration - 1, "frames": self.frames, **row,
-                **{k: round(v / batches, 6) for k, v in sums.items()}}  # fmt: skip
+        self.frames += int(rollout.actions.shape[0] * rollout.actions.shape[1])
+        return {"iteration": self.iteration, "frames": self.frames,
+                **_episode_stats(rollout.episodes), **stats,
+                "seconds": round(time.monotonic() - started, 2)}  # fmt: skip
+
+    def validate(self) -> Validation:
+        """Play the validation episodes, keep the actor as a candidate, track the best."""
+        self.actor.eval()
+        result = validate(self.actor, self.config)
+        self.actor.train()
+        (self.out / SNAPSHOTS).mkdir(exist_ok=True)
+        save_weights(self.snapshot(self.iteration), self.actor, self.weights_meta())
+        if self.best is None or result.steps < self.best[0]:
+            self.best, self.since_best = (result.steps, self.iteration), 0
+        else:
+            self.since_best += 1
+        return result
+
+    def snapshot(self, iteration: int) -> Path:
+        return self.out / SNAPSHOTS / f"iteration-{iteration:04d}.pt"
+
+    def flattened(self) -> bool:
+        p = self.config.patience
+        return p is not None and self.since_best >= p
 
     # ------------------------------------------------------------------------------ running
 
     def run(self, iterations: int, progress: Progress | None = None) -> None:
-        """Train until ``iterations`` are done in all (a resumed run continues)."""
-        log_path = self.out / LOG_NAME
-        new_log = not log_path.exists()
-        with log_path.open("a", newline="") as f:
-            writer = csv.DictWriter(f, LOG_FIELDS, lineterminator="\n")
-            if new_log:
-                writer.writeheader()
-            while self.iteration < iterations:
+        """Train until ``iterations`` are done in all or the validation curve has flattened
+        (a resumed run continues)."""
+        c = self.config
+        with _Csv(self.out / LOG_NAME, LOG_FIELDS) as log, \
+                _Csv(self.out / SELECTION_NAME, SELECTION_FIELDS) as selection:  # fmt: skip
+            while self.iteration < iterations and not self.flattened():
                 row = self.iterate()
-                writer.writerow(row)
-                done = self.iteration == iterations
-                if self.iteration % self.config.checkpoint_every == 0 or done:
-                    f.flush()
-                    os.fsync(f.fileno())
+                log.write(row)
+                if self.iteration % c.validate_every == 0 or self.iteration == iterations:
+                    v = self.validate()
+                    selection.write({"iteration": self.iteration, "episodes": v.episodes,
+                                     "steps": round(v.steps, 4), "distance": round(v.distance, 4),
+                                     "completed": round(v.completed, 4)})  # fmt: skip
+                if self.iteration % c.checkpoint_every == 0 or self.iteration == iterations \
+                        or self.flattened():  # fmt: skip
+                    log.sync()
+                    selection.sync()
                     self.save_checkpoint()
                 if progress is not None:
                     progress(self.iteration, iterations, row)
         self.save_weights()
 
+    def weights_meta(self) -> dict[str, Any]:
+        return {**self.meta, "iterations": self.iteration, "frames": self.frames}
+
     def save_weights(self) -> None:
-        meta = {**self.meta, "iterations": self.iteration, "frames": self.frames}
-        save_weights(self.out / WEIGHTS_NAME, self.actor, meta)
+        """``weights-last.pt``, and ``weights.pt`` the best candidate's (the last actor's
+        before any validation)."""
+        save_weights(self.out / LAST_WEIGHTS, self.actor, self.weights_meta())
+        chosen = self.snapshot(self.best[1]) if self.best else self.out / LAST_WEIGHTS
+        (self.out / WEIGHTS_NAME).write_bytes(chosen.read_bytes())
 
     # ------------------------------------------------------------------------------ checkpoints
 
@@ -164,11 +169,14 @@ class Trainer:
         """Everything a resume needs (``benchmark.checkpoints``: replaced whole, atomically)."""
         tmp = checkpoints.fresh_folder(self.out)
         torch.save({"actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
-                    "optim": self.optim.state_dict(), "torch_rng": torch.get_rng_state()},
-                   tmp / "state.pt")  # fmt: skip
+                    "actor_optim": self.optimisers[0].state_dict(),
+                    "critic_optim": self.optimisers[1].state_dict(),
+                    "value_norm": self.value_norm.state_dict(),
+                    "sampler": self.sampler.get_state()}, tmp / "state.pt")  # fmt: skip
         meta = {"iteration": self.iteration, "frames": self.frames, "seed": self.seed,
-                "config": self.config.model_dump(mode="json"),
-                "episode_rng": self.pz.np_random.bit_generator.state}  # fmt: skip
+                "config": self.config.model_dump(mode="json"), "best": self.best,
+                "since_best": self.since_best,
+                "episode_rng": self.episode_rng.bit_generator.state}  # fmt: skip
         checkpoints.commit(self.out, tmp, meta)
 
     def load_checkpoint(self) -> None:
@@ -177,74 +185,94 @@ class Trainer:
             self.out, self.seed, lambda c: _trajectory_fields(c) == mine, TrainingError
         )
         try:
-            state = torch.load(folder / "state.pt", weights_only=True)
+            state = torch.load(folder / "state.pt", weights_only=True, map_location=self.device)
             self.actor.load_state_dict(state["actor"])
             self.critic.load_state_dict(state["critic"])
-            self.optim.load_state_dict(state["optim"])
-            torch.set_rng_state(state["torch_rng"])
-            self.pz.np_random.bit_generator.state = meta["episode_rng"]
+            self.optimisers[0].load_state_dict(state["actor_optim"])
+            self.optimisers[1].load_state_dict(state["critic_optim"])
+            self.value_norm.load_state_dict(state["value_norm"])
+            self.sampler.set_state(state["sampler"].cpu())
+            self.episode_rng.bit_generator.state = meta["episode_rng"]
             self.iteration, self.frames = int(meta["iteration"]), int(meta["frames"])
+            self.best = tuple(meta["best"]) if meta["best"] else None  # type: ignore[assignment]
+            self.since_best = int(meta["since_best"])
         except (OSError, RuntimeError, KeyError, TypeError, ValueError, EOFError) as exc:
             raise TrainingError(f"{folder}: the checkpoint does not load ({exc})") from None
-        self.collector.update_policy_weights_()
         _keep_rows(self.out / LOG_NAME, self.iteration)
+        _keep_rows(self.out / SELECTION_NAME, self.iteration)
 
 
 def train(config: MappoConfig, out: Path, seed: int, iterations: int | None = None,
-          resume: bool = False, progress: Progress | None = None) -> Trainer:  # fmt: skip
-    """Train (or resume) into ``out`` on the CPU; refuses to overwrite a run without ``resume``."""
+          resume: bool = False, progress: Progress | None = None,
+          device: str = "cpu") -> Trainer:  # fmt: skip
+    """Train (or resume) into ``out``; refuses to overwrite a run without ``resume``."""
     if not resume and (out / LOG_NAME).exists():
         raise TrainingError(f"{out} holds a training run: pass --resume, or another --out")
     out.mkdir(parents=True, exist_ok=True)
     torch.use_deterministic_algorithms(True)
-    with warnings.catch_warnings():
-        for message in QUIET:
-            warnings.filterwarnings("ignore", message=message)
-        trainer = Trainer(config, out, seed)
-        if resume and (out / LOG_NAME).exists():
-            trainer.load_checkpoint()
-        started, cpu = time.monotonic(), time.process_time()
-        trainer.run(iterations or config.iterations, progress)
+    trainer = Trainer(config, out, seed, device)
+    if resume and (out / LOG_NAME).exists():
+        trainer.load_checkpoint()
+    started, cpu = time.monotonic(), time.process_time()
+    trainer.run(iterations or config.iterations, progress)
     _add_timing(out, time.monotonic() - started, time.process_time() - cpu, trainer.iteration)
     return trainer
 
 
-def _episode_stats(data: Any, reward_key: tuple[str, ...]) -> dict[str, Any]:
-    """The batch's finished episodes (the last one, cut by the batch's end, left out): how many,
-    how many explored everything, and their mean steps, team reward (raw) and final coverage."""
-    done = data.get(("next", "done")).reshape(-1)
-    terminated = data.get(("next", "terminated")).reshape(-1)
-    team = data.get(("next", *reward_key)).reshape(len(done), -1).sum(dim=1)
-    coverage = data.get(("next", reward_key[0], "info", "team_coverage"))[:, 0]
-    ends = torch.nonzero(done).reshape(-1).tolist()
-    starts = [0, *(e + 1 for e in ends[:-1])] if ends else []
-    steps = [e - s + 1 for s, e in zip(starts, ends, strict=True)]
-    rewards = [float(team[s : e + 1].sum()) for s, e in zip(starts, ends, strict=True)]
+def _episode_stats(episodes: list[dict[str, float]]) -> dict[str, Any]:
+    """The batch's ended episodes: how many, how many explored everything, mean steps, return
+    and final coverage ("" with none)."""
 
-    def mean(values: list[float]) -> float | str:
-        return round(float(np.mean(values)), 6) if values else ""
+    def mean(key: str) -> float | str:
+        return round(float(np.mean([e[key] for e in episodes])), 4) if episodes else ""
 
-    return {"episodes": len(ends), "completed": int(terminated[ends].sum()) if ends else 0,
-            "steps": mean(steps), "team_reward": mean(rewards),
-            "coverage": mean([float(coverage[e]) for e in ends])}  # fmt: skip
+    return {"episodes": len(episodes), "completed": int(sum(e["completed"] for e in episodes)),
+            "steps": mean("steps"), "score_return": mean("return"),
+            "coverage": mean("coverage")}  # fmt: skip
+
+
+class _Csv:
+    """A CSV log opened for appending (the header written once)."""
+
+    def __init__(self, path: Path, fields: tuple[str, ...]) -> None:
+        self.path, self.fields = path, fields
+
+    def __enter__(self) -> _Csv:
+        new = not self.path.exists()
+        self.file = self.path.open("a", newline="")
+        self.writer = csv.DictWriter(self.file, self.fields, lineterminator="\n")
+        if new:
+            self.writer.writeheader()
+        return self
+
+    def write(self, row: dict[str, Any]) -> None:
+        self.writer.writerow(row)
+
+    def sync(self) -> None:
+        self.file.flush()
+        os.fsync(self.file.fileno())
+
+    def __exit__(self, *exc: object) -> None:
+        self.file.close()
 
 
 def _trajectory_fields(config: Any) -> Any:
-    """A config without ``iterations``: where a run stops changes none of the iterations before
-    (nothing is scheduled over the run), so a run may resume towards another total."""
-    return (
-        {k: v for k, v in config.items() if k != "iterations"}
-        if isinstance(config, dict)
-        else config
-    )
+    """A config without ``iterations`` and ``patience``: where a run stops changes none of the
+    iterations before (nothing is scheduled over the run), so a run may resume towards another
+    end."""
+    if not isinstance(config, dict):
+        return config
+    return {k: v for k, v in config.items() if k not in ("iterations", "patience")}
 
 
-def _keep_rows(path: Path, iterations: int) -> None:
-    """Drop log rows of iterations after the checkpoint: they are played again."""
+def _keep_rows(path: Path, iteration: int) -> None:
+    """Drop the rows of iterations after the checkpoint: they are played again."""
     if not path.exists():
         return
     lines = path.read_text().splitlines(keepends=True)
-    kept = [line for line in lines[: 1 + iterations] if line.endswith("\n")]
+    kept = lines[:1] + [
+        line for line in lines[1:] if line.endswith("\n") and int(line.split(",")[0]) <= iteration
+    ]
     if kept != lines:
         path.write_text("".join(kept))
 

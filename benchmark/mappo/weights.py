@@ -9,6 +9,7 @@ from typing import Any
 
 import torch
 
+from benchmark.mappo.features import input_size
 from benchmark.mappo.model import Actor
 
 WEIGHTS_NAME = "weights.pt"
@@ -20,8 +21,9 @@ class WeightsError(ValueError):
 
 
 def save_weights(path: Path, actor: Actor, meta: dict[str, Any]) -> None:
-    """``meta`` holds what rebuilds the actor (``hidden``, ``depth``) and where it applies
-    (``dataset``, ``shape``, ``n_robots``, the formats); written atomically."""
+    """``meta`` holds what rebuilds the actor (``radius``, ``hidden``, ``layers``,
+    ``recurrent``) and what it was trained for (``dataset``, ``n_robots``); written
+    atomically."""
     # Copied to the CPU and made contiguous, so the file is the same whatever device trained it.
     state = {k: v.detach().cpu().contiguous() for k, v in actor.state_dict().items()}
     tmp = path.with_suffix(".tmp")
@@ -36,7 +38,8 @@ def load_weights(path: Path) -> tuple[dict[str, Any], Actor]:
     try:
         blob = torch.load(path, weights_only=True, map_location="cpu")
         meta, state = blob["meta"], blob["actor"]
-        actor = Actor(torch.zeros_like(state["scale"]), int(meta["hidden"]), int(meta["depth"]))
+        actor = Actor(input_size(int(meta["radius"])), int(meta["hidden"]), int(meta["layers"]),
+                      bool(meta["recurrent"]))  # fmt: skip
         actor.load_state_dict(state)
     except (RuntimeError, KeyError, TypeError, ValueError, EOFError, pickle.UnpicklingError) as exc:
         raise WeightsError(f"{path}: not a MAPPO weights file ({exc})") from None

@@ -1,0 +1,91 @@
+"""MAPPO's checkpoint candidates played on the validation split: every validation map, condition
+and start corner with its frozen replicate-0 schedule (the episodes DME-DRL's selection plays),
+each robot taking its actor's most likely open direction, as the shipped policy does.
+
+They are played side by side in the batched environment, one slot per episode, which plays a
+frozen episode exactly as a benchmark run does (``tests/test_mappo_policy.py`` plays the same
+actor both ways and compares the trajectories); each slot's first episode is scored with the
+benchmark's metrics and what the slot plays after it is ignored.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from benchmark.dataset import Dataset, load_dataset
+from benchmark.mappo.config import MappoConfig
+from benchmark.mappo.model import Actor, masked_logits
+from benchmark.mappo.rollout import env_inputs, make_env
+from benchmark.sim.metrics import episode_metrics
+from benchmark.sim.schedule import EpisodeKey
+
+SPLIT = "validation"
+
+
+@dataclass(frozen=True)
+class Validation:
+    episodes: int
+    steps: float
+    """Mean steps, an episode not completed counting T_max (the selection rule's score)."""
+    distance: float
+    completed: float
+    """Share of the episodes explored to the end."""
+    each: tuple[tuple[float, float, bool], ...] = ()
+    """Every episode's (steps as scored, distance, completed), in the order of the keys."""
+
+
+def validation_keys(ds: Dataset) -> list[EpisodeKey]:
+    """Every validation map, condition and start corner, replicate 0."""
+    if ds.split_size(SPLIT) == 0:
+        raise ValueError(f"dataset {ds.id} has no validation split to select checkpoints on")
+    return [k for k in ds.episode_keys(SPLIT) if k.replicate == 0]
+
+
+def _options(ds: Dataset, key: EpisodeKey) -> dict[str, object]:
+    return {"map": key.map_index, "condition": ds.conditions[key.condition].name,
+            "start": ds.manifest.start_corners[key.start], "replicate": key.replicate}  # fmt: skip
+
+
+def greedy(actor: Actor, x: torch.Tensor, state: torch.Tensor, starts: torch.Tensor,
+           masks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """The most likely open direction of each row of ``x`` [B, D] (the first on ties), and the
+    actor's state after it."""
+    with torch.no_grad():
+        logits, state = actor(x[None], state, starts[None])
+        return torch.argmax(masked_logits(logits[0], masks), dim=-1), state
+
+
+def validate(actor: Actor, config: MappoConfig, keys: list[EpisodeKey] | None = None) -> Validation:
+    """The actor's greedy play of ``keys`` (default: :func:`validation_keys`)."""
+    keys = keys or validation_keys(load_dataset(config.dataset))
+    env = make_env(config, SPLIT, num_envs=len(keys))
+    ds, rules = env.ds, env.rules
+    observations, _ = env.reset(seed=0, options=[_options(ds, key) for key in keys])
+    n = env.n_robots
+    state = torch.zeros(len(keys) * n, config.hidden)
+    starts = torch.ones(len(keys) * n, dtype=torch.bool)
+    scores: list[tuple[float, float, bool] | None] = [None] * len(keys)
+    while any(s is None for s in scores):
+        x = torch.from_numpy(env_inputs(env, observations)).reshape(len(keys) * n, -1)
+        masks = torch.from_numpy(observations["action_mask"]).reshape(len(keys) * n, -1).bool()
+        actions, state = greedy(actor, x, state, starts, masks)
+        observations, *_ = env.step(actions.reshape(len(keys), n).numpy())
+        starts = torch.zeros_like(starts)
+        if env.final is not None:
+            for slot, trajectory in zip(env.final.slots, env.final.trajectories, strict=True):
+                starts[int(slot) * n : (int(slot) + 1) * n] = True
+                if scores[int(slot)] is None:
+                    m = episode_metrics(trajectory, rules)
+                    scores[int(slot)] = (float(m.steps if m.completed else rules.t_max),
+                                         m.distance, m.completed)  # fmt: skip
+    steps, distance, completed = (np.array(v, dtype=float) for v in zip(*scores, strict=True))
+    return Validation(
+        len(keys),
+        float(steps.mean()),
+        float(distance.mean()),
+        float(completed.mean()),
+        tuple(scores),
+    )  # type: ignore[arg-type]
