@@ -85,6 +85,30 @@ def test_an_int_seed_seeds_slot_k_with_seed_plus_k_and_k_seeds_are_taken() -> No
         two.reset(seed=[1, 2, 3])
 
 
+def test_each_slot_takes_its_own_options_and_a_wrong_count_is_refused() -> None:
+    env = BatchedExplorationEnv(3, observation_format="flat")
+    wanted = [{"map": 4, "condition": "comm-0", "start": "top-left", "replicate": 0},
+              {"map": 9, "condition": "comm-80", "start": "bottom-right", "replicate": 1},
+              {"map": 4}]  # fmt: skip
+    env.reset(seed=0, options=wanted)
+    ds = env.ds
+    for key, options in zip(env.keys[:2], wanted[:2], strict=True):
+        assert key is not None
+        assert (
+            key.map_index,
+            ds.conditions[key.condition].name,
+            ds.manifest.start_corners[key.start],
+            key.replicate,
+        ) == tuple(options.values())
+    assert env.keys[2] is not None and env.keys[2].map_index == 4
+    single = ExplorationEnv(observation_format="flat")
+    single.reset(options=wanted[1])
+    np.testing.assert_array_equal(env.team().local_maps[1], np.stack(
+        [single.observe_robot(i).local_map for i in range(3)]))  # fmt: skip
+    with pytest.raises(ValueError, match=r"options must be one dict or 3 \(one per slot\), got 2"):
+        env.reset(options=wanted[:2])
+
+
 def test_bad_actions_name_the_slot_robot_and_value() -> None:
     env = BatchedExplorationEnv(2, observation_format="flat")
     env.reset(seed=0)

@@ -47,15 +47,19 @@ def _meta(hidden: int = 32, recurrent: bool = False) -> dict:
             "hidden": hidden, "layers": 2, "recurrent": recurrent}  # fmt: skip
 
 
-@pytest.mark.parametrize("recurrent", [False, True])
-def test_the_benchmark_plays_the_actor_as_the_validation_does(recurrent: bool) -> None:
+@pytest.mark.parametrize(("recurrent", "test_policy"),
+                         [(False, "sample"), (False, "greedy"), (True, "sample")])  # fmt: skip
+def test_the_benchmark_plays_the_actor_as_the_validation_does(
+    recurrent: bool, test_policy: str
+) -> None:
     actor = _actor(4, recurrent)
     keys = validation_keys(USAR)[::37][:4]
-    config = MappoConfig(hidden=32, recurrent=recurrent)
+    config = MappoConfig(hidden=32, recurrent=recurrent, test_policy=test_policy)
     batched = validate(actor, config, keys)
+    factory = sampling_factory if test_policy == "sample" else greedy_factory
     played = []
     for key in keys:
-        result = run_episode(greedy_factory(actor), USAR.episode(key))
+        result = run_episode(factory(actor), USAR.episode(key))
         assert result.error is None
         m = episode_metrics(result.trajectory, USAR.rules)
         played.append((float(m.steps if m.completed else USAR.rules.t_max), m.distance,

@@ -97,10 +97,11 @@ def shipped_factory(folder: Path) -> PolicyFactory:
     loaded: dict[Path, tuple[dict, PolicyFactory]] = {}
 
     def make(ctx: RobotContext) -> Policy:
-        weights = track_weights(folder, table, ctx.dataset)
+        weights = track_weights(folder, table, ctx.dataset, ctx.training_run)
         if weights not in loaded:
             meta, actor = load_weights(weights)
-            loaded[weights] = meta, greedy_factory(actor)
+            play = sampling_factory if meta.get("test_policy") == "sample" else greedy_factory
+            loaded[weights] = meta, play(actor)
         meta, factory = loaded[weights]
         if meta["n_robots"] != ctx.n_robots:  # any map size: the input does not depend on it
             raise ValueError(

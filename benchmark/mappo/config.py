@@ -66,6 +66,10 @@ class MappoConfig(BaseModel):
     max_grad_norm: float = Field(10.0, gt=0)
     value_norm: bool = True
     """Value targets normalised by running statistics (the paper's ValueNorm)."""
+    test_policy: Literal["sample", "greedy"] = "sample"
+    """How the shipped policy (and the validation that chooses it) picks a direction: drawn
+    from the actor's distribution over the open sectors with the robot's own generator, or
+    the most likely one (``baselines/mappo/README.md`` compares the two)."""
     hidden: int = Field(64, gt=0)
     layers: int = Field(2, gt=0)
     """Hidden layers of the MLP of the actor and of the critic."""

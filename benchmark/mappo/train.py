@@ -91,7 +91,8 @@ class Trainer:
         self.since_best = 0
         self.meta = {"algorithm": config.algorithm, "dataset": config.dataset, "n_robots": n,
                      "radius": config.radius, "hidden": config.hidden,
-                     "layers": config.layers, "recurrent": config.recurrent}  # fmt: skip
+                     "layers": config.layers, "recurrent": config.recurrent,
+                     "test_policy": config.test_policy}  # fmt: skip
 
     # ------------------------------------------------------------------------------ one round
 

@@ -1,6 +1,8 @@
 """MAPPO's checkpoint candidates played on the validation split: every validation map, condition
 and start corner with its frozen replicate-0 schedule (the episodes DME-DRL's selection plays),
-each robot taking its actor's most likely open direction, as the shipped policy does.
+each robot choosing its directions as the shipped policy does (``test_policy``: drawn from the
+actor's distribution with the robot's own generator, seeded as a benchmark run seeds it, or
+the most likely one).
 
 They are played side by side in the batched environment, one slot per episode, which plays a
 frozen episode exactly as a benchmark run does (``tests/test_mappo_policy.py`` plays the same
@@ -49,30 +51,47 @@ def _options(ds: Dataset, key: EpisodeKey) -> dict[str, object]:
             "start": ds.manifest.start_corners[key.start], "replicate": key.replicate}  # fmt: skip
 
 
-def greedy(actor: Actor, x: torch.Tensor, state: torch.Tensor, starts: torch.Tensor,
-           masks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
-    """The most likely open direction of each row of ``x`` [B, D] (the first on ties), and the
-    actor's state after it."""
-    with torch.no_grad():
-        logits, state = actor(x[None], state, starts[None])
-        return torch.argmax(masked_logits(logits[0], masks), dim=-1), state
+def _directions(logits: torch.Tensor, masks: torch.Tensor, rngs: list[np.random.Generator] | None,
+                live: np.ndarray) -> np.ndarray:  # fmt: skip
+    """Each robot's direction from the actor's logits [B, 8]: the most likely open one, or with
+    ``rngs`` one drawn from the distribution over the open ones by the robot's own generator,
+    exactly as :func:`benchmark.mappo.acting.sampling_factory`'s robots draw (no draw where no
+    sector is open, nor for a slot whose first episode is over: ``live`` False)."""
+    masked = masked_logits(logits, masks)
+    chosen = torch.argmax(masked, dim=-1).numpy()
+    if rngs is None:
+        return chosen
+    probs = torch.softmax(masked.double(), dim=-1).numpy()
+    for row in np.flatnonzero(live & masks.any(dim=-1).numpy()):
+        p = probs[row]
+        chosen[row] = rngs[row].choice(len(p), p=p / p.sum())
+    return chosen
 
 
+# Why this is long: the slots' episodes, their generators and their scores move in one loop.
 def validate(actor: Actor, config: MappoConfig, keys: list[EpisodeKey] | None = None) -> Validation:
-    """The actor's greedy play of ``keys`` (default: :func:`validation_keys`)."""
-    keys = keys or validation_keys(load_dataset(config.dataset))
+    """The actor's play of ``keys`` (default: :func:`validation_keys`) as the shipped policy
+    plays (``config.test_policy``)."""
+    ds = load_dataset(config.dataset)
+    keys = keys or validation_keys(ds)
     env = make_env(config, SPLIT, num_envs=len(keys))
-    ds, rules = env.ds, env.rules
+    rules, n = env.rules, env.n_robots
+    rngs = None
+    if config.test_policy == "sample":  # every robot's generator as a benchmark run seeds it
+        rngs = [np.random.Generator(np.random.PCG64(key.policy_seed(ds.seed, robot)))
+                for key in keys for robot in range(n)]  # fmt: skip
     observations, _ = env.reset(seed=0, options=[_options(ds, key) for key in keys])
-    n = env.n_robots
     state = torch.zeros(len(keys) * n, config.hidden)
     starts = torch.ones(len(keys) * n, dtype=torch.bool)
     scores: list[tuple[float, float, bool] | None] = [None] * len(keys)
     while any(s is None for s in scores):
         x = torch.from_numpy(env_inputs(env, observations)).reshape(len(keys) * n, -1)
         masks = torch.from_numpy(observations["action_mask"]).reshape(len(keys) * n, -1).bool()
-        actions, state = greedy(actor, x, state, starts, masks)
-        observations, *_ = env.step(actions.reshape(len(keys), n).numpy())
+        with torch.no_grad():
+            logits, state = actor(x[None], state, starts[None])
+        live = np.repeat([s is None for s in scores], n)
+        actions = _directions(logits[0], masks, rngs, live)
+        observations, *_ = env.step(actions.reshape(len(keys), n))
         starts = torch.zeros_like(starts)
         if env.final is not None:
             for slot, trajectory in zip(env.final.slots, env.final.trajectories, strict=True):
