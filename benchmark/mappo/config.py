@@ -70,6 +70,9 @@ class MappoConfig(BaseModel):
     """How the shipped policy (and the validation that chooses it) picks a direction: drawn
     from the actor's distribution over the open sectors with the robot's own generator, or
     the most likely one (``baselines/mappo/README.md`` compares the two)."""
+    sector_head: bool = True
+    """Each direction's logit also takes one linear function of its own sector numbers, shared
+    by the 8 (``benchmark.mappo.model.Actor``)."""
     hidden: int = Field(64, gt=0)
     layers: int = Field(2, gt=0)
     """Hidden layers of the MLP of the actor and of the critic."""

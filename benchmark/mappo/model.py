@@ -18,6 +18,9 @@ from benchmark.api.sectors import N_DIRECTIONS
 
 LAST_GAIN = 0.01
 """The actor's output layer gain (the paper's ``gain``)."""
+SECTOR_NUMBERS = 3
+"""Numbers per direction at the input's end (:data:`benchmark.mappo.features.SECTOR_FEATURES`
+is 3 x 8)."""
 
 
 def _init(layer: nn.Linear, gain: float, generator: torch.Generator | None) -> nn.Linear:
@@ -70,20 +73,38 @@ class Trunk(nn.Module):
 
 
 class Actor(nn.Module):
-    """Direction logits (unmasked: the distribution or the argmax applies the mask)."""
+    """Direction logits (unmasked: the distribution or the argmax applies the mask).
+
+    With ``sector_head`` each direction's logit also gets one linear function of that
+    direction's own three sector numbers (open, closeness, taken last), the same function for
+    all 8: a preference such as "nearer is better" or "keep going" is then learned once for
+    every direction instead of eight times through the MLP. It starts at zero, so the untrained
+    actor is as near uniform as without it."""
 
     def __init__(self, inputs: int, hidden: int, layers: int, recurrent: bool = False,
-                 generator: torch.Generator | None = None) -> None:  # fmt: skip
+                 generator: torch.Generator | None = None,
+                 sector_head: bool = False) -> None:  # fmt: skip
         super().__init__()
         self.inputs = inputs
         self.trunk = Trunk(inputs, hidden, layers, recurrent, generator)
         self.head = _init(nn.Linear(hidden, N_DIRECTIONS), LAST_GAIN, generator)
+        self.sector: nn.Linear | None = None
+        if sector_head:
+            self.sector = nn.Linear(SECTOR_NUMBERS, 1)
+            nn.init.zeros_(self.sector.weight)
+            nn.init.zeros_(self.sector.bias)
 
     def forward(
         self, x: torch.Tensor, state: torch.Tensor, starts: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         out, state = self.trunk(x, state, starts)
-        return self.head(out), state
+        logits = self.head(out)
+        if self.sector is not None:
+            # The input ends with 3 x 8 numbers: masks, closenesses, last direction.
+            numbers = x[..., -SECTOR_NUMBERS * N_DIRECTIONS :]
+            per_direction = numbers.unflatten(-1, (SECTOR_NUMBERS, N_DIRECTIONS)).transpose(-1, -2)
+            logits = logits + self.sector(per_direction)[..., 0]
+        return logits, state
 
 
 class Critic(nn.Module):

@@ -76,7 +76,7 @@ class Trainer:
         critic_size = size + (n * SECTOR_FEATURES if config.centralised_critic else 0)
         weights = torch.Generator().manual_seed(_seed_of(init))
         shape = (config.hidden, config.layers, config.recurrent, weights)
-        self.actor = Actor(size, *shape).to(self.device)
+        self.actor = Actor(size, *shape, sector_head=config.sector_head).to(self.device)
         self.critic = Critic(critic_size, *shape).to(self.device)
         self.optimisers = (
             torch.optim.Adam(self.actor.parameters(), lr=config.lr, eps=config.adam_eps),
@@ -92,7 +92,8 @@ class Trainer:
         self.meta = {"algorithm": config.algorithm, "dataset": config.dataset, "n_robots": n,
                      "radius": config.radius, "hidden": config.hidden,
                      "layers": config.layers, "recurrent": config.recurrent,
-                     "test_policy": config.test_policy}  # fmt: skip
+                     "test_policy": config.test_policy,
+                     "sector_head": config.sector_head}  # fmt: skip
 
     # ------------------------------------------------------------------------------ one round
 

@@ -38,8 +38,13 @@ def load_weights(path: Path) -> tuple[dict[str, Any], Actor]:
     try:
         blob = torch.load(path, weights_only=True, map_location="cpu")
         meta, state = blob["meta"], blob["actor"]
-        actor = Actor(input_size(int(meta["radius"])), int(meta["hidden"]), int(meta["layers"]),
-                      bool(meta["recurrent"]))  # fmt: skip
+        actor = Actor(
+            input_size(int(meta["radius"])),
+            int(meta["hidden"]),
+            int(meta["layers"]),
+            bool(meta["recurrent"]),
+            sector_head=bool(meta.get("sector_head", False)),
+        )
         actor.load_state_dict(state)
     except (RuntimeError, KeyError, TypeError, ValueError, EOFError, pickle.UnpicklingError) as exc:
         raise WeightsError(f"{path}: not a MAPPO weights file ({exc})") from None
