@@ -20,10 +20,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("benchmark.render", "benchmark.dataset"),
     ("benchmark.envs", "benchmark.harness"),
     ("benchmark.scoring",),
-    ("benchmark.leaderboard",),
-    ("benchmark.dme_drl",),
-    ("benchmark.mappo",),
-    ("benchmark.perf",),
+    ("benchmark.leaderboard", "benchmark.learning"),
+    ("benchmark.dme_drl", "benchmark.mappo", "benchmark.perf"),
     ("benchmark.cli",),
     ("benchmark.__main__",),
 )
@@ -35,6 +33,10 @@ DEPRECATED_ALIASES = frozenset(
 )
 
 PUBLIC_INTERFACE = "benchmark.api"
+
+# The learned methods' packages: side by side above what they share (benchmark.learning), never
+# importing each other.
+METHOD_PACKAGES = ("benchmark.dme_drl", "benchmark.mappo")
 
 # A bundled learned method may also import its own training package (its policy.py is a thin
 # shell over the code that trains it); contributed submissions may not.
@@ -60,6 +62,7 @@ class Import:
     source: str  # dotted name of the importing module
     target: str  # dotted name of the imported module (or package)
     line: int
+    names: tuple[str, ...] = ()  # what ``from target import ...`` takes (empty for ``import``)
 
 
 def module_name(root: Path, path: Path) -> str:
@@ -91,10 +94,13 @@ def imports_of(source: str, module: str, is_package: bool, path: Path) -> Iterat
                 for alias in node.names:
                     sub = f"benchmark.{alias.name}"
                     yield Import(
-                        module, sub if unit_of(sub) != "benchmark" else target, node.lineno
+                        module,
+                        sub if unit_of(sub) != "benchmark" else target,
+                        node.lineno,
+                        (alias.name,),
                     )
             else:
-                yield Import(module, target, node.lineno)
+                yield Import(module, target, node.lineno, tuple(a.name for a in node.names))
 
 
 def package_imports(root: Path) -> Iterator[Import]:
@@ -120,6 +126,77 @@ def layering_violations(root: Path) -> list[str]:
                 f"{imp.source}:{imp.line} imports {imp.target} "
                 f"(layer {LAYER_OF[dst]} {dst}) from layer {LAYER_OF[src]} {src}"
             )
+    return problems
+
+
+def module_graph(root: Path) -> dict[str, set[str]]:
+    """Each module of ``root`` and the modules of ``root`` it imports, at any depth: ``from P
+    import n`` is an edge to the module ``P.n`` where there is one, else to ``P``."""
+    modules = {module_name(root, path) for path in root.rglob("*.py")}
+    graph: dict[str, set[str]] = {m: set() for m in modules}
+    for imp in package_imports(root):
+        targets = {f"{imp.target}.{n}" for n in imp.names} & modules or {imp.target}
+        graph[imp.source] |= (targets & modules) - {imp.source}
+    return graph
+
+
+def import_cycles(root: Path) -> list[list[str]]:
+    """The groups of modules of ``root`` that import each other round a circle (the strongly
+    connected components of :func:`module_graph` with more than one module), each sorted."""
+    graph = module_graph(root)
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles: list[list[str]] = []
+
+    def visit(module: str) -> None:  # Tarjan's algorithm
+        index[module] = low[module] = len(index)
+        stack.append(module)
+        for target in sorted(graph[module]):
+            if target not in index:
+                visit(target)
+                low[module] = min(low[module], low[target])
+            elif target in stack:
+                low[module] = min(low[module], index[target])
+        if low[module] == index[module]:
+            group = []
+            while not group or group[-1] != module:
+                group.append(stack.pop())
+            if len(group) > 1:
+                cycles.append(sorted(group))
+
+    for module in sorted(graph):
+        if module not in index:
+            visit(module)
+    return sorted(cycles)
+
+
+def method_crossings(root: Path) -> list[str]:
+    """Imports of one learned method's package by another's, one line each."""
+    return [
+        f"{imp.source}:{imp.line} imports {imp.target}"
+        for imp in package_imports(root)
+        if unit_of(imp.source) in METHOD_PACKAGES
+        and unit_of(imp.target) in METHOD_PACKAGES
+        and unit_of(imp.source) != unit_of(imp.target)
+    ]
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def private_imports(root: Path) -> list[str]:
+    """Imports of an underscore name (or module) of another unit's module, one line each: what
+    a unit shares has a public name."""
+    problems = []
+    for imp in package_imports(root):
+        if unit_of(imp.source) == unit_of(imp.target):
+            continue
+        private = [n for n in imp.names if _private(n)]
+        private += [p for p in imp.target.split(".") if _private(p)]
+        if private:
+            problems.append(f"{imp.source}:{imp.line} imports {', '.join(private)} of {imp.target}")
     return problems
 
 

@@ -14,8 +14,12 @@ import pytest
 from architecture import (
     LAYER_OF,
     LAYERS,
+    METHOD_PACKAGES,
+    import_cycles,
     layering_violations,
+    method_crossings,
     package_imports,
+    private_imports,
     submission_violations,
     unit_of,
 )
@@ -62,6 +66,73 @@ def test_the_checker_catches_an_upward_or_sideways_import(tmp_path: Path) -> Non
     assert any(p.startswith("benchmark.sim.world:2 imports benchmark.harness") for p in problems)
     assert any(p.startswith("benchmark.envs.env:1 imports benchmark.harness ") for p in problems)
     assert any("deprecated alias benchmark.policy" in p for p in problems)
+
+
+def _tree(root: Path, files: dict[str, str]) -> Path:
+    """A made-up ``benchmark`` package under ``root``: each path's text, every folder a package."""
+    fake = root / "benchmark"
+    for rel, text in {"__init__.py": "", **files}.items():
+        path = fake / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        for folder in path.relative_to(fake).parents:
+            init = fake / folder / "__init__.py"
+            if not init.exists():
+                init.write_text('"""x"""\n')
+        path.write_text(text)
+    return fake
+
+
+def test_no_import_circle() -> None:
+    assert import_cycles(PACKAGE) == []
+
+
+def test_the_cycle_checker_finds_a_circle_through_a_function(tmp_path: Path) -> None:
+    fake = _tree(tmp_path, {
+        "cli/a.py": "from benchmark.cli.b import f\n",
+        "cli/b.py": "def f():\n    from benchmark.cli import a\n    return a\n",
+        "cli/c.py": "from . import a\n",  # into the circle, not part of it
+        "sim/x.py": "from .y import g\n",
+        "sim/y.py": "def g():\n    from benchmark.sim import x\n    return x\n",
+    })  # fmt: skip
+    assert import_cycles(fake) == [
+        ["benchmark.cli.a", "benchmark.cli.b"],
+        ["benchmark.sim.x", "benchmark.sim.y"],
+    ]
+
+
+def test_learned_methods_do_not_import_each_other() -> None:
+    assert method_crossings(PACKAGE) == []
+    learning = [i for i in package_imports(PACKAGE) if unit_of(i.source) == "benchmark.learning"]
+    assert learning, "the reader found no import in benchmark.learning"
+    assert not {unit_of(i.target) for i in learning} & set(METHOD_PACKAGES)
+
+
+def test_the_method_checker_objects_to_one_method_in_another(tmp_path: Path) -> None:
+    fake = _tree(tmp_path, {
+        "mappo/acting.py": "def f():\n    from benchmark.dme_drl.acting import g\n    return g\n",
+        "dme_drl/acting.py": "from benchmark.learning.tracks import track_weights\n",
+        "learning/tracks.py": "",
+    })  # fmt: skip
+    assert method_crossings(fake) == ["benchmark.mappo.acting:2 imports benchmark.dme_drl.acting"]
+
+
+def test_no_private_name_crosses_a_unit() -> None:
+    assert private_imports(PACKAGE) == []
+
+
+def test_the_private_checker_objects_to_another_units_underscore_names(tmp_path: Path) -> None:
+    fake = _tree(tmp_path, {
+        "leaderboard/style.py": "from benchmark.leaderboard.plots import _save, label\n",
+        "leaderboard/plots.py": "def _save(): ...\ndef label(): ...\n",
+        "dme_drl/curves.py": "def f():\n    from benchmark.leaderboard.plots import _save\n",
+        "perf/x.py": "from benchmark.render import _impl\nimport benchmark.sim._kernels\n",
+        "cli/__main__.py": "from benchmark.cli.app import __doc__\n",
+    })  # fmt: skip
+    assert private_imports(fake) == [
+        "benchmark.dme_drl.curves:2 imports _save of benchmark.leaderboard.plots",
+        "benchmark.perf.x:1 imports _impl of benchmark.render",
+        "benchmark.perf.x:2 imports _kernels of benchmark.sim._kernels",
+    ]
 
 
 def test_the_simulator_never_loads_the_tooling() -> None:

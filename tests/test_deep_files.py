@@ -10,7 +10,6 @@ from pathlib import Path
 import pytest
 from submission_folders import manifest_text, write_submission
 
-from benchmark import checkpoints
 from benchmark.dataset import DatasetError
 from benchmark.dataset.heldout import HeldoutError
 from benchmark.dataset.heldout_rounds import read_rounds
@@ -24,6 +23,7 @@ from benchmark.harness.records import (
     read_provenance,
 )
 from benchmark.harness.submission import SubmissionError, read_manifest
+from benchmark.learning import checkpoints
 from benchmark.mappo import config as mappo_config
 from benchmark.scoring.scores import read_scores
 

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from benchmark.cli.train import ship_weights
 from benchmark.harness.submission import SubmissionError
+from benchmark.learning.shipping import ship_weights
 
 MANIFEST = """name = "m"
 [files]

@@ -16,7 +16,6 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from benchmark.checkpoints import MACHINE
 from benchmark.cli.app import app
 from benchmark.cli.train import _variant
 from benchmark.dataset import load_dataset
@@ -30,6 +29,7 @@ from benchmark.dme_drl.config import (
 from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME, Trainer, TrainingError, train
 from benchmark.dme_drl.weights import WeightsError, load_weights
 from benchmark.harness.submission import load_submission, read_manifest
+from benchmark.learning.checkpoints import MACHINE
 from benchmark.numerics import cpu_environment, cpu_model
 from benchmark.sim.episode import run_episode
 from benchmark.sim.metrics import episode_metrics

@@ -1,15 +1,20 @@
 """``mre-bench train`` and ``train-compare`` for a submission whose ``training.toml`` says
 ``algorithm = "mappo"`` (``baselines/mappo``): MAPPO's training with TorchRL (the ``marl``
-extra) and its check. ``benchmark.cli.train`` dispatches here on that field."""
+extra) and its check. ``benchmark.cli.train`` dispatches here on that field; what both methods
+do alike is ``benchmark.cli.train_common``, which this imports (never ``benchmark.cli.train``)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import typer
-
-from benchmark import PACKAGE_ROOT
 from benchmark.cli.console import err, fail, stdout
+from benchmark.cli.train_common import (
+    check_dataset,
+    resumable,
+    ship_run,
+    show_comparison,
+    training_folder,
+)
 
 
 def is_mappo(track: Path) -> bool:
@@ -24,8 +29,9 @@ def train_mappo(submission: Path, dataset: str | None, track: Path, iterations: 
                 ship: bool) -> None:  # fmt: skip
     """MAPPO's run (``--episodes`` counts iterations here), its curve, and ``--ship``."""
     from benchmark.cli.progress import progress_bar
-    from benchmark.cli.train import ship_weights
     from benchmark.harness.submission import SubmissionError, read_manifest
+    from benchmark.learning.shipping import CURVE_NAME
+    from benchmark.learning.tracks import WEIGHTS_NAME
     from benchmark.mappo.config import CONFIG_NAME, MappoConfigError, load_config
     from benchmark.mappo.curves import plot_learning_curve
     from benchmark.mappo.extra import MissingExtraError
@@ -39,11 +45,8 @@ def train_mappo(submission: Path, dataset: str | None, track: Path, iterations: 
         config = load_config(track)
     except (SubmissionError, MappoConfigError) as exc:
         raise fail(str(exc)) from None
-    if dataset and config.dataset != dataset:
-        raise fail(f"{track / CONFIG_NAME}: field 'dataset' is {config.dataset!r}, "
-                   f"but this is the folder of {dataset!r}")  # fmt: skip
-    label = f"{name}-{dataset}" if dataset else name
-    folder = out or PACKAGE_ROOT / "training" / f"{label}-seed{seed}"
+    check_dataset(track / CONFIG_NAME, config.dataset, dataset)
+    folder = training_folder(out, name, dataset, seed)
     total = iterations or config.iterations
     bar = progress_bar(err, "training {task.description}", "team reward {task.fields[reward]}",
                        "steps {task.fields[steps]}")  # fmt: skip
@@ -55,27 +58,19 @@ def train_mappo(submission: Path, dataset: str | None, track: Path, iterations: 
         bar.update(task, completed=done, reward=reward, steps=steps)
 
     try:
-        with bar:
+        with resumable(folder), bar:
             train(config, folder, seed, total, resume, progress)
     except (MissingExtraError, TrainingError, ValueError) as exc:
         raise fail(str(exc)) from None
-    except KeyboardInterrupt:
-        err.print(f"interrupted: resume with the same command and --resume --out {folder}")
-        raise typer.Exit(130) from None
-    plot_learning_curve(folder / LOG_NAME, folder / "learning_curve.png")
-    stdout.print(f"training run: {folder} (weights {folder / 'weights.pt'})")
+    plot_learning_curve(folder / LOG_NAME, folder / CURVE_NAME)
+    stdout.print(f"training run: {folder} (weights {folder / WEIGHTS_NAME})")
     if ship:
-        try:
-            digest, shipped = ship_weights(submission, folder, dataset, seed)
-        except SubmissionError as exc:
-            raise fail(str(exc)) from None
-        stdout.print(f"shipped into {submission}: {', '.join(shipped)} sha256 {digest}")
+        ship_run(submission, folder, dataset, seed)
 
 
 def compare_mappo(weights: Path, dataset: str | None, maps: int, seed: int) -> None:
     """The trained actor against its untrained weights and random directions; exits 1 if it
     does not beat both."""
-    from benchmark.cli.train import show_comparison
     from benchmark.mappo.compare import compare
     from benchmark.mappo.weights import WeightsError
 

@@ -33,7 +33,7 @@ def train_policy_command(
     one seeded sample of the run's last replay buffer."""
     from benchmark.dme_drl.policy_stats import PolicyStatsError, policy_stats
     from benchmark.dme_drl.run_plots import plot_policy
-    from benchmark.dme_drl.selection import SelectionError
+    from benchmark.learning.selection import SelectionError
 
     names = run_labels(runs, label, figure)
     try:

@@ -28,7 +28,7 @@ def train_runs_command(
     steps of the selected and the last checkpoint, and the mean training steps, critic and
     actor loss over each window of episodes."""
     from benchmark.dme_drl.run_plots import RunFolderError, plot_runs, summarise
-    from benchmark.dme_drl.selection import SelectionError
+    from benchmark.learning.selection import SelectionError
 
     names = run_labels(runs, label, figure)
     try:

@@ -1,10 +1,10 @@
 """DME-DRL as benchmark policies: robots whose directions come from actors (their best allowed
 direction) or, as a control, from the robot's own generator; and a submission's shipped weights
-chosen per dataset."""
+chosen per dataset (found where ``benchmark.learning.tracks`` says every method keeps them)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -15,8 +15,9 @@ from benchmark.dme_drl.controller import DMEController
 from benchmark.dme_drl.features import DecisionInputs
 from benchmark.dme_drl.inference import CachedChooser, NumpyActor
 from benchmark.dme_drl.model import Actor
-from benchmark.dme_drl.weights import WEIGHTS_NAME, load_weights
-from benchmark.harness.submission import MANIFEST_NAME, SubmissionManifest, read_manifest
+from benchmark.dme_drl.weights import load_weights
+from benchmark.harness.submission import MANIFEST_NAME, read_manifest
+from benchmark.learning.tracks import check_run_weights, track_weights
 
 
 class DMERobot:
@@ -53,41 +54,6 @@ def random_direction_factory(distance_inputs: bool) -> PolicyFactory:
         )
 
     return make
-
-
-def track_weights(
-    folder: Path, table: Mapping[str, str], dataset: str | None, training_run: int | None = None
-) -> Path:
-    """The weights a submission uses on ``dataset``: ``TRACK/weights.pt``, where TRACK is the
-    dataset of the split its ``trained_on`` table names for ``dataset``; for training run K
-    (``RobotContext.training_run``, the seed it trained with), ``TRACK/run-K/weights.pt``."""
-    split = table.get(dataset) if dataset else None
-    if split is None:
-        raise ValueError(
-            f"{folder / MANIFEST_NAME}: field 'trained_on' has no weights for dataset "
-            f"{dataset!r} (it has: {', '.join(table) or 'no table of datasets'})"
-        )
-    track = folder / split.split("/")[0]
-    return track / WEIGHTS_NAME if training_run is None else track / run_folder(training_run)
-
-
-def run_folder(training_run: int) -> str:
-    """Where training run K's weights lie inside its track's folder."""
-    return f"run-{training_run}/{WEIGHTS_NAME}"
-
-
-def check_run_weights(folder: Path, manifest: SubmissionManifest) -> None:
-    """Every declared training run's weights are listed under ``[files]``, so their sha256 is
-    checked like the default weights' (``benchmark.harness.submission.check_files``)."""
-    table = manifest.trained_on if isinstance(manifest.trained_on, dict) else {}
-    for dataset in sorted(manifest.training_runs or {}):
-        for run in manifest.runs_for(dataset):
-            rel = track_weights(folder, table, dataset, run).relative_to(folder).as_posix()
-            if rel not in manifest.files:
-                raise ValueError(
-                    f"{folder / MANIFEST_NAME}: field 'training_runs' names run {run} of "
-                    f"{dataset!r}, but field 'files' does not list {rel!r} with its sha256"
-                )
 
 
 def shipped_factory(folder: Path) -> PolicyFactory:

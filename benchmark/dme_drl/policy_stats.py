@@ -22,8 +22,8 @@ import numpy as np
 import torch
 
 from benchmark.dme_drl.model import Actor, masked
-from benchmark.dme_drl.selection import SELECTION_NAME, SNAPSHOTS, best, read_selection
 from benchmark.dme_drl.weights import WeightsError, load_weights
+from benchmark.learning.selection import SELECTION_NAME, SNAPSHOTS, best, read_selection
 
 REPLAY = Path("checkpoint") / "replay.npz"
 

@@ -15,18 +15,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from benchmark.dme_drl.curves import moving_average, read_log
+from benchmark.dme_drl.curves import WINDOW, read_log
 from benchmark.dme_drl.policy_stats import CheckpointPolicy
-from benchmark.dme_drl.selection import SELECTION_NAME, Checkpoint, best, read_selection
 from benchmark.dme_drl.train import LOG_NAME
-from benchmark.leaderboard.plot_style import WIDTH_IN, _figure, _style
-
-if TYPE_CHECKING:
-    from matplotlib.figure import Figure
+from benchmark.learning.curves import moving_average
+from benchmark.learning.selection import SELECTION_NAME, Checkpoint, best, read_selection
+from benchmark.render.style import WIDTH_IN, chart_style, figure, save_chart
 
 # Okabe-Ito, colour-blind safe, in the order runs are given
 COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#F0E442", "#000000")
@@ -93,21 +90,21 @@ def plot_runs(folders: Sequence[Path], labels: Sequence[str], path: Path,
               warmup: int | None = None) -> None:  # fmt: skip
     """Four panels, one line per run, written as PNG or SVG by ``path``'s suffix."""
     runs = [read_run(f) for f in folders]
-    with _style():
-        fig = _figure(WIDTH_IN, 5.4)
+    with chart_style():
+        fig = figure(WIDTH_IN, 5.4)
         axes = fig.subplots(2, 2, sharex=True).ravel()
         for i, ((data, checkpoints), name) in enumerate(zip(runs, labels, strict=True)):
             colour = COLOURS[i % len(COLOURS)]
             x = data["episode"] + 1
-            axes[0].plot(x, moving_average(data["steps"]), color=colour, lw=1.3, label=name)
+            axes[0].plot(x, moving_average(data["steps"], WINDOW), color=colour, lw=1.3, label=name)
             if checkpoints:
                 chosen = best(checkpoints)
                 axes[1].plot([c.episode for c in checkpoints], [c.steps for c in checkpoints],
                              color=colour, lw=1.3, marker="o", markersize=2.5)  # fmt: skip
                 axes[1].plot([chosen.episode], [chosen.steps], color=colour, marker="*",
                              markersize=9, markeredgecolor="black", mew=0.5)  # fmt: skip
-            axes[2].plot(x, moving_average(data["critic_loss"]), color=colour, lw=1.3)
-            axes[3].plot(x, moving_average(data["actor_loss"]), color=colour, lw=1.3)
+            axes[2].plot(x, moving_average(data["critic_loss"], WINDOW), color=colour, lw=1.3)
+            axes[3].plot(x, moving_average(data["actor_loss"], WINDOW), color=colour, lw=1.3)
         titles = (
             "training steps (mean of last 50 episodes)",
             "validation mean steps (star: selected)",
@@ -121,15 +118,15 @@ def plot_runs(folders: Sequence[Path], labels: Sequence[str], path: Path,
         for ax in axes[2:]:
             ax.set_xlabel("training episode")
         axes[0].legend(loc="upper right", fontsize="small")
-        _write(fig, path)
+        save_chart(fig, path)
 
 
 def plot_policy(runs: Sequence[Sequence[CheckpointPolicy]], labels: Sequence[str], path: Path,
                 warmup: int | None = None) -> None:  # fmt: skip
     """Per checkpoint, the share of decisions that explore (1 - top probability) and the
     agreement with the selected checkpoint, one line per run."""
-    with _style():
-        fig = _figure(WIDTH_IN, 2.8)
+    with chart_style():
+        fig = figure(WIDTH_IN, 2.8)
         axes = fig.subplots(1, 2, sharex=True)
         for i, (rows, name) in enumerate(zip(runs, labels, strict=True)):
             colour = COLOURS[i % len(COLOURS)]
@@ -145,11 +142,4 @@ def plot_policy(runs: Sequence[Sequence[CheckpointPolicy]], labels: Sequence[str
             if warmup:
                 ax.axvline(warmup, color="#999999", lw=0.8, ls=":")
         axes[0].legend(loc="upper right", fontsize="small")
-        _write(fig, path)
-
-
-def _write(fig: Figure, path: Path) -> None:
-    """PNG or SVG by ``path``'s suffix; an SVG carries no date, so a redraw is the same bytes."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    suffix = path.suffix.lstrip(".").lower()
-    fig.savefig(path, format=suffix, dpi=150, metadata={} if suffix == "png" else {"Date": None})
+        save_chart(fig, path)

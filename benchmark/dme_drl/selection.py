@@ -1,167 +1,74 @@
-"""Checkpoint selection by rule: every checkpoint's actors are kept and played on a fixed set of
-validation episodes, and the weights a run ships are the best by :data:`RULE`, chosen by the
-command, not by a person reading a curve.
+"""DME-DRL's checkpoint selection: the rule every learned method shares
+(``benchmark.learning.selection``: the validation episodes, ``selection.csv``, the best row),
+played with DME-DRL's actors as a benchmark run plays them (the same controller and inference).
 
-The episodes (:func:`selection_keys`) are the dataset's frozen validation episodes: every
-validation map, condition and start corner, replicate 0 (160 on usar-v2, 200 on floorplan-v2),
-played exactly as a benchmark run plays them (the same controller and inference, the episode's
-own frozen schedule and policy seeds), so nothing the training draws is consumed. ``selection.csv``
-holds one row per checkpoint; ``snapshots/episode-NNNNN.pt`` the actors of each.
+The shared names the trainer and its tests use are re-exported here, so they read one module;
+only playing a checkpoint (:func:`evaluate`, :func:`shipped`, :func:`keep`) is DME-DRL's own.
 """
 
 from __future__ import annotations
 
-import csv
-import shutil
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
+from benchmark.api.policy import PolicyFactory
 from benchmark.dataset import Dataset
 from benchmark.dme_drl.acting import actor_factory
 from benchmark.dme_drl.model import Actor
-from benchmark.dme_drl.weights import WEIGHTS_NAME, load_weights
-from benchmark.sim.episode import run_episode
-from benchmark.sim.metrics import episode_metrics
+from benchmark.dme_drl.weights import load_weights
+from benchmark.learning import selection
+from benchmark.learning.selection import (
+    LAST_WEIGHTS,
+    RULE,
+    SELECTION_NAME,
+    SNAPSHOTS,
+    Checkpoint,
+    SelectionError,
+    append,
+    best,
+    keep_until,
+    read_selection,
+    selection_keys,
+    ship,
+    snapshot_path,
+)
 from benchmark.sim.schedule import EpisodeKey
 
-SELECTION_NAME = "selection.csv"
-SNAPSHOTS = "snapshots"
-LAST_WEIGHTS = "weights-last.pt"
-"""With selection, the actors at the end of the run (``weights.pt`` is the chosen snapshot)."""
-SELECTION_FIELDS = ("episode", "episodes", "steps", "distance", "completed", "selected")
-RULE = (
-    "lowest mean steps on the validation episodes (an episode not completed counts T_max); "
-    "ties go to the earlier checkpoint"
-)
-
-
-class SelectionError(Exception):
-    """A run that asks for selection on a dataset without a validation split, or a selection
-    log that does not read; the message names the dataset or file."""
-
-
-@dataclass(frozen=True)
-class Checkpoint:
-    """One row of ``selection.csv``."""
-
-    episode: int
-    """Training episodes done when the actors were kept."""
-    episodes: int
-    """Validation episodes played."""
-    steps: float
-    distance: float
-    completed: float
-    """Share of the validation episodes completed."""
-
-    def row(self, selected: bool = False) -> dict[str, object]:
-        return {
-            "episode": self.episode, "episodes": self.episodes, "steps": f"{self.steps:.4f}",
-            "distance": f"{self.distance:.4f}", "completed": f"{self.completed:.4f}",
-            "selected": int(selected),
-        }  # fmt: skip
-
-
-def selection_keys(ds: Dataset) -> list[EpisodeKey]:
-    """Every validation map, condition and start corner, replicate 0."""
-    if ds.split_size("validation") == 0:
-        raise SelectionError(
-            f"dataset {ds.id} has no validation split to select checkpoints on; train on its "
-            "version with one (usar-v2, floorplan-v2), or set select = false"
-        )
-    return [k for k in ds.episode_keys("validation") if k.replicate == 0]
-
-
-def snapshot_path(out: Path, episode: int) -> Path:
-    return out / SNAPSHOTS / f"episode-{episode:05d}.pt"
+__all__ = [
+    "LAST_WEIGHTS",
+    "RULE",
+    "SELECTION_NAME",
+    "SNAPSHOTS",
+    "Checkpoint",
+    "SelectionError",
+    "append",
+    "best",
+    "evaluate",
+    "keep",
+    "keep_until",
+    "read_selection",
+    "selection_keys",
+    "ship",
+    "shipped",
+    "snapshot_path",
+]
 
 
 def evaluate(actors: list[Actor], distance_inputs: bool, ds: Dataset,
              keys: list[EpisodeKey], episode: int) -> Checkpoint:  # fmt: skip
     """Play ``keys`` with the actors' best allowed directions, as a benchmark run does."""
-    factory = actor_factory(actors, distance_inputs)
-    steps, distance, completed = [], [], []
-    for key in keys:
-        spec = ds.episode(key)
-        m = episode_metrics(run_episode(factory, spec).trajectory, spec.rules)
-        steps.append(m.steps if m.completed else spec.rules.t_max)
-        distance.append(m.distance)
-        completed.append(m.completed)
-    return Checkpoint(episode, len(keys), float(np.mean(steps)), float(np.mean(distance)),
-                      float(np.mean(completed)))  # fmt: skip
+    return selection.play(actor_factory(actors, distance_inputs), ds, keys, episode)
 
 
-def read_selection(path: Path) -> list[Checkpoint]:
-    """The rows of a selection log (without their ``selected`` mark)."""
-    try:
-        with path.open(newline="") as f:
-            rows = list(csv.DictReader(f))
-        return [_checkpoint(r) for r in rows]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise SelectionError(f"{path}: not a selection log ({exc})") from None
-
-
-def _checkpoint(r: dict[str, str]) -> Checkpoint:
-    numbers = (float(r["steps"]), float(r["distance"]), float(r["completed"]))
-    return Checkpoint(int(r["episode"]), int(r["episodes"]), *numbers)
-
-
-def append(path: Path, checkpoint: Checkpoint) -> None:
-    new = not path.exists()
-    with path.open("a", newline="") as f:
-        writer = csv.DictWriter(f, SELECTION_FIELDS, lineterminator="\n")
-        if new:
-            writer.writeheader()
-        writer.writerow(checkpoint.row())
-
-
-def keep_until(path: Path, episode: int) -> None:
-    """Drop rows of checkpoints after ``episode`` (a resumed run plays them again)."""
-    if path.exists():
-        kept = [c for c in read_selection(path) if c.episode <= episode]
-        path.unlink()
-        for c in kept:
-            append(path, c)
-
-
-def best(checkpoints: list[Checkpoint]) -> Checkpoint:
-    """The checkpoint :data:`RULE` picks."""
-    if not checkpoints:
-        raise SelectionError("no checkpoint was evaluated")
-    return min(checkpoints, key=lambda c: (c.steps, c.episode))
-
-
-def mark(path: Path, chosen: Checkpoint) -> None:
-    """Rewrite the log with the chosen row marked ``selected = 1``."""
-    rows = read_selection(path)
-    tmp = path.with_suffix(".tmp")
-    with tmp.open("w", newline="") as f:
-        writer = csv.DictWriter(f, SELECTION_FIELDS, lineterminator="\n")
-        writer.writeheader()
-        for c in rows:
-            writer.writerow(c.row(c.episode == chosen.episode))
-    tmp.replace(path)
+def shipped(path: Path) -> PolicyFactory:
+    """The robots of a weights file: fresh actors in evaluation mode, as a submission ships
+    them."""
+    meta, actors = load_weights(path)
+    return actor_factory(actors, bool(meta["distance_inputs"]))
 
 
 def keep(out: Path, episode: int, save: Callable[[Path], None], ds: Dataset,
          keys: list[EpisodeKey]) -> None:  # fmt: skip
     """Save a checkpoint's actors (``save(path)``) as a snapshot, play it on ``keys`` from the
-    file, as it would be shipped (fresh actors in evaluation mode), and log the result."""
-    path = snapshot_path(out, episode)
-    path.parent.mkdir(exist_ok=True)
-    save(path)
-    meta, actors = load_weights(path)
-    append(out / SELECTION_NAME, evaluate(actors, bool(meta["distance_inputs"]), ds, keys, episode))
-
-
-def ship(out: Path, save: Callable[[Path], None]) -> Checkpoint:
-    """weights.pt: the snapshot the rule picks, marked in the log; weights-last.pt: the last
-    actors (``save(path)``)."""
-    log = out / SELECTION_NAME
-    chosen = best(read_selection(log))
-    save(out / LAST_WEIGHTS)
-    shutil.copyfile(snapshot_path(out, chosen.episode), out / WEIGHTS_NAME)
-    mark(log, chosen)
-    return chosen
+    file, as it would be shipped, and log the result."""
+    selection.keep(out, episode, save, ds, keys, shipped)

@@ -25,7 +25,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from benchmark import checkpoints
 from benchmark.api.policy import Action
 from benchmark.dme_drl import selection
 from benchmark.dme_drl.config import TrainingConfig
@@ -36,6 +35,7 @@ from benchmark.dme_drl.replay import ReplayBuffer
 from benchmark.dme_drl.sectors import N_DIRECTIONS
 from benchmark.dme_drl.weights import WEIGHTS_NAME, save_weights
 from benchmark.envs.exploration import ExplorationEnv
+from benchmark.learning import checkpoints
 
 LOG_NAME = "log.csv"
 LOG_FIELDS = ("episode", "map", "condition", "start", "steps", "completed", "coverage",

@@ -10,9 +10,7 @@ import torch
 from benchmark.dme_drl.config import TrainingConfig
 from benchmark.dme_drl.controller import n_extras
 from benchmark.dme_drl.model import Actor
-
-WEIGHTS_NAME = "weights.pt"
-"""What a training run writes and a submission ships, per track."""
+from benchmark.learning.tracks import WEIGHTS_NAME as WEIGHTS_NAME  # the trainer's, per track
 
 
 def save_weights(path: Path, actors: list[Actor], config: TrainingConfig,

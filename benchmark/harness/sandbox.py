@@ -38,8 +38,10 @@ SANDBOX_UID = 65534
 
 # The parts of this package a policy process needs: the public interface (and its deprecated
 # aliases), the policy host itself and the submission loader it calls, and the bundled learned
-# methods' packages (baselines/dme_drl's and baselines/mappo's policies are shells over them).
-# Not the simulator (but for its stdlib-only watchdog), datasets, harness or scoring.
+# methods' packages (baselines/dme_drl's and baselines/mappo's policies are shells over them)
+# with the one module of what they share that their policies import (where each track's
+# weights lie). Not the simulator (but for its stdlib-only watchdog), datasets, harness or
+# scoring.
 PACKAGE_PARTS = (
     "__init__.py",
     "validation.py",
@@ -55,6 +57,8 @@ PACKAGE_PARTS = (
     "sim/watchdog.py",  # the submission loader's interrupt watch: timing code, no world
     "dme_drl",
     "mappo",
+    "learning/__init__.py",
+    "learning/tracks.py",
 )
 
 

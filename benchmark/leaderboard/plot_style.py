@@ -1,9 +1,9 @@
-"""How every figure looks: each method's colour, marker, hatch and line style, its name as
-figure text, and the matplotlib setup that draws the same SVG every time.
+"""How every figure of the leaderboard looks: each method's colour, marker, hatch and line
+style, its name as figure text, and the SVG it is saved as.
 
-Every figure is drawn on a :class:`matplotlib.figure.Figure` with the Agg canvas attached directly
-(no pyplot state, no interactive backend) and saved as SVG with its text as paths, no date and a
-fixed id salt, so the same scores always give byte-identical files. A method keeps one colour
+Every figure is drawn with the chart style every chart shares (:mod:`benchmark.render.style`:
+the Agg canvas attached directly, text as paths, a fixed id salt) and saved as SVG with no date,
+so the same scores always give byte-identical files. A method keeps one colour
 (and marker and line style) in every figure and on every build: :func:`method_styles`. The
 bundled baselines have fixed colours (Okabe-Ito's, colour-blind safe, and one of Paul Tol's);
 any other method's colour is picked from Tol's colour-blind-safe set by its name's sha256, so a
@@ -14,14 +14,11 @@ from __future__ import annotations
 
 import hashlib
 import re
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
-import matplotlib
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
@@ -63,31 +60,6 @@ _LINESTYLES: tuple[Any, ...] = (
 """Eight markers and eight line styles, one each for the eight baselines."""
 _CONDITION_LINESTYLES: tuple[Any, ...] = ("-", (0, (5, 2)), (0, (5, 2, 1, 2)), (0, (1, 1.2)))
 """Line styles of the conditions on a method's own figure, in the dataset's order."""
-
-WIDTH_IN = 7.2
-"""Width of a full-width figure, inches (a two-column paper's text width)."""
-
-_STYLE: dict[str, Any] = {
-    "font.family": "DejaVu Sans",
-    "font.size": 9,
-    "axes.titlesize": 9.5,
-    "axes.labelsize": 9,
-    "xtick.labelsize": 8,
-    "ytick.labelsize": 8,
-    "legend.fontsize": 8,
-    "legend.frameon": False,
-    "axes.spines.top": False,
-    "axes.spines.right": False,
-    "axes.grid": True,
-    "axes.grid.axis": "y",
-    "grid.color": "#E3E3E3",
-    "grid.linewidth": 0.6,
-    "axes.axisbelow": True,
-    "figure.facecolor": "white",
-    "savefig.facecolor": "white",
-    "svg.fonttype": "path",
-    "svg.hashsalt": "mre-bench-leaderboard",
-}
 
 METRIC_LABELS: dict[str, str] = {
     "steps": "steps to full coverage",
@@ -186,18 +158,6 @@ def label(name: str) -> str:
 
 
 # ------------------------------------------------------------------------------------ helpers
-
-
-@contextmanager
-def _style() -> Iterator[None]:
-    with matplotlib.rc_context(cast(Any, _STYLE)):
-        yield
-
-
-def _figure(width: float, height: float) -> Figure:
-    fig = Figure(figsize=(width, height), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
 
 
 def _save(fig: Figure, path: Path) -> tuple[float, float]:

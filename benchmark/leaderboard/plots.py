@@ -1,7 +1,8 @@
 """The leaderboard's figures: every method side by side, as SVG, from a scores file.
 
-How they look (each method's style, the matplotlib setup that makes the files byte-identical)
-is :mod:`benchmark.leaderboard.plot_style`.
+How they look is :mod:`benchmark.leaderboard.plot_style` (each method's style, the SVG files)
+over the chart style every chart shares (:mod:`benchmark.render.style`, which makes the files
+byte-identical).
 """
 
 from __future__ import annotations
@@ -17,16 +18,14 @@ from benchmark.leaderboard.plot_style import (
     _CONDITION_LINESTYLES,
     _MARKERS,
     METRIC_LABELS,
-    WIDTH_IN,
     MethodStyle,
-    _figure,
     _legend_columns,
     _line_handles,
     _method_handles,
     _save,
-    _style,
     label,
 )
+from benchmark.render.style import WIDTH_IN, chart_style, figure
 from benchmark.scoring.scores import ConditionScores, Entry
 
 DEGRADATION_METRICS = ("steps", "distance", "local_interactions", "objective", "completion")
@@ -129,8 +128,8 @@ def metric_bars(
     conditions = conditions_of(entries)
     n = max(len(entries), 1)
     width = 0.8 / n
-    with _style():
-        fig = _figure(WIDTH_IN, 2.5 * len(metrics) + 0.5)
+    with chart_style():
+        fig = figure(WIDTH_IN, 2.5 * len(metrics) + 0.5)
         axes = fig.subplots(len(metrics), 1, squeeze=False)[:, 0]
         for ax, metric in zip(axes, metrics, strict=True):
             scale = _scale(metric)
@@ -174,8 +173,8 @@ def coverage_by_distance(
     conditions = conditions_of(entries)
     ncols = max(1, min(4, len(conditions)))
     nrows = max(1, math.ceil(len(conditions) / ncols))
-    with _style():
-        fig = _figure(WIDTH_IN, 2.35 * nrows + 0.5)
+    with chart_style():
+        fig = figure(WIDTH_IN, 2.35 * nrows + 0.5)
         axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey=True)
         for k, ax in enumerate(axes.ravel()):
             if k >= len(conditions):
@@ -230,8 +229,8 @@ def degradation(
     conditions = sorted(conditions_of(entries), key=lambda c: c[1])
     ncols = 2  # wide enough panels for five condition names side by side
     nrows = math.ceil((len(metrics) + 1) / ncols)
-    with _style():
-        fig = _figure(WIDTH_IN, 2.2 * nrows + 0.2)
+    with chart_style():
+        fig = figure(WIDTH_IN, 2.2 * nrows + 0.2)
         axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
         for k, (ax, metric) in enumerate(zip(axes, metrics, strict=False)):
             _degradation_panel(ax, metric, entries, styles, conditions, k % ncols == 0)
@@ -291,8 +290,8 @@ def _degradation_panel(
 
 def method_coverage(entry: Entry, style: MethodStyle, path: Path) -> tuple[float, float]:
     """One method's coverage against team distance, one curve (and band) per condition."""
-    with _style():
-        fig = _figure(WIDTH_IN, 2.9)
+    with chart_style():
+        fig = figure(WIDTH_IN, 2.9)
         ax = fig.add_subplot()
         for k, cond in enumerate(entry.conditions):
             curve = cond.coverage_by_distance
@@ -321,8 +320,8 @@ def method_per_map(
     entry: Entry, style: MethodStyle, path: Path, metric: str = "steps"
 ) -> tuple[float, float]:
     """One method's mean of ``metric`` on each map, one marker per condition."""
-    with _style():
-        fig = _figure(WIDTH_IN, 2.9)
+    with chart_style():
+        fig = figure(WIDTH_IN, 2.9)
         ax = fig.add_subplot()
         n = max(len(entry.conditions), 1)
         n_maps = 0

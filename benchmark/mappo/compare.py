@@ -1,8 +1,9 @@
-"""Does the trained MAPPO actor beat its controls? The same paired comparison as DME-DRL's
-(:func:`benchmark.dme_drl.compare.compare_factories`, frozen training episodes, 95% stratified
-bootstrap intervals of trained-minus-control steps and distance): the trained actor, the same
-actor with untrained weights (drawn from a seed, as training initialises them), and a uniform
-choice among the allowed directions every step (from the robot's own generator)."""
+"""Does the trained MAPPO actor beat its controls? The paired comparison every learned method
+makes (:func:`benchmark.learning.compare.compare_factories`, frozen training episodes, 95%
+stratified bootstrap intervals of trained-minus-control steps and distance): the trained
+actor, the same actor with untrained weights (drawn from a seed, as training initialises them),
+and a uniform choice among the allowed directions every step (from the robot's own
+generator)."""
 
 from __future__ import annotations
 
@@ -12,12 +13,10 @@ from pathlib import Path
 import torch
 
 from benchmark.dataset import load_dataset
-from benchmark.dme_drl.compare import Report, compare_factories
+from benchmark.learning.compare import CONTROLS, Report, compare_factories
 from benchmark.mappo.acting import actor_factory, random_direction_factory
 from benchmark.mappo.model import Actor, input_scale
 from benchmark.mappo.weights import load_weights
-
-CONTROLS = ("random weights", "random direction")
 
 
 def untrained_actor(meta: dict, seed: int) -> Actor:

@@ -165,12 +165,13 @@ def plot_scaling(points: Sequence[ScalingPoint], steps: int, path: Path) -> None
     leaderboard colour, marker and line style; its growth exponent in the legend)."""
     from matplotlib.ticker import FuncFormatter
 
-    from benchmark.leaderboard.plot_style import WIDTH_IN, _figure, _style, stable_style
+    from benchmark.leaderboard.plot_style import stable_style
+    from benchmark.render.style import WIDTH_IN, chart_style, figure
 
     groups = by_baseline(points)
     sides = sorted({p.side for p in points})
-    with _style():
-        fig = _figure(WIDTH_IN, 4.2)
+    with chart_style():
+        fig = figure(WIDTH_IN, 4.2)
         ax = fig.subplots()
         for name, group in groups.items():
             style = stable_style(name)

@@ -1,6 +1,7 @@
-"""A training run's checkpoint folder, what DME-DRL's and MAPPO's trainers share: written whole
-into a new folder that then replaces the old one, so a kill at any moment leaves one whole
-checkpoint, and read back with its metadata checked against the run resuming it."""
+"""A training run's checkpoint folder, the same for every method's trainer: written whole into
+a new folder that then replaces the old one, so a kill at any moment leaves one whole
+checkpoint, and read back with its metadata checked against the run resuming it; and the run's
+record of the machines it ran on (``machine.json``)."""
 
 from __future__ import annotations
 
