@@ -5,7 +5,7 @@ actor sees; ``model``: the actor and critic networks; ``inference``: the actor's
 pass, frame by frame; ``controller``: a robot's decision loop, shared by training and evaluation;
 ``replay`` and ``maddpg``: the learning algorithm; ``config``: the training configuration;
 ``train``: the training loop; ``curves``: its plots; ``compare``: the learned actor against its
-untrained and random-direction controls. It trains on ``benchmark.envs`` and uses the harness,
-scoring and leaderboard plots; only the command line and the bundled ``baselines/dme_drl``
-submission import it.
+untrained and random-direction controls. It trains on ``benchmark.envs`` and builds on
+``benchmark.learning`` (what every method's training shares), never on ``benchmark.mappo``;
+only the command line and the bundled ``baselines/dme_drl`` submission import it.
 """

@@ -9,6 +9,7 @@ critic as TorchRL modules, the PPO loss; ``train``: the training loop, checkpoin
 ``curves``: its plot; ``compare``: the trained actor against its untrained and random-direction
 controls. TorchRL and TensorDict are imported only by ``torchrl_parts`` and ``train`` (the
 ``marl`` extra), so the benchmark and the shipped policy need plain PyTorch only. It uses
-``benchmark.envs`` and DME-DRL's comparison machinery; only the command line and the bundled
-``baselines/mappo`` submission import it.
+``benchmark.envs`` and ``benchmark.learning`` (what every method's training shares), never
+``benchmark.dme_drl``; only the command line and the bundled ``baselines/mappo`` submission
+import it.
 """

@@ -3,7 +3,9 @@
 Built on the simulator's maps, trajectories and figure extras (goals, messages, each robot's map
 per step); used by the command line, the leaderboard and the dataset sheets. Drawing primitives
 (``draw``, ``marks``) are kept apart from the layouts (``png``; ``gif`` with ``replay_parts`` and
-``gif_file``; ``maps``). Never imported by the simulator or the harness.
+``gif_file``; ``maps``). ``style`` is how every chart looks (the leaderboard's figures, the
+learning curves, perf's plots), here so that each uses it by its public names. Never imported by
+the simulator or the harness.
 """
 
 from benchmark.render.draw import robot_colour

@@ -26,6 +26,7 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
 from benchmark.api.protocol import START_CORNERS, Rules, corner_starts
+from benchmark.render.style import COMMON
 from benchmark.sim.maps import FREE
 from benchmark.sim.trajectory import Trajectory
 
@@ -63,20 +64,7 @@ def rgba(colours: tuple[str, ...]) -> np.ndarray:
 
 LINK_OK, LINK_DOWN = "#000000", "#8C8C8C"
 GRID_LINE = "#9A9A9A"
-_STYLE: dict[str, Any] = {
-    "font.family": "DejaVu Sans",
-    "font.size": 9,
-    "axes.titlesize": 10,
-    "axes.labelsize": 9,
-    "xtick.labelsize": 8,
-    "ytick.labelsize": 8,
-    "legend.fontsize": 8,
-    "legend.frameon": False,
-    "axes.spines.top": False,
-    "axes.spines.right": False,
-    "figure.facecolor": "white",
-    "savefig.facecolor": "white",
-}
+_STYLE: dict[str, Any] = {**COMMON, "axes.titlesize": 10}
 
 
 # ------------------------------------------------------------------------------------ figures

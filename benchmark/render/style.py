@@ -24,10 +24,9 @@ from matplotlib.figure import Figure
 WIDTH_IN = 7.2
 """Width of a full-width figure, inches (a two-column paper's text width)."""
 
-STYLE: dict[str, Any] = {
+COMMON: dict[str, Any] = {
     "font.family": "DejaVu Sans",
     "font.size": 9,
-    "axes.titlesize": 9.5,
     "axes.labelsize": 9,
     "xtick.labelsize": 8,
     "ytick.labelsize": 8,
@@ -35,13 +34,20 @@ STYLE: dict[str, Any] = {
     "legend.frameon": False,
     "axes.spines.top": False,
     "axes.spines.right": False,
+    "figure.facecolor": "white",
+    "savefig.facecolor": "white",
+}
+"""What every figure of the package shares, the map and episode figures too
+(``benchmark.render.draw`` adds its own title size)."""
+
+STYLE: dict[str, Any] = {
+    **COMMON,
+    "axes.titlesize": 9.5,
     "axes.grid": True,
     "axes.grid.axis": "y",
     "grid.color": "#E3E3E3",
     "grid.linewidth": 0.6,
     "axes.axisbelow": True,
-    "figure.facecolor": "white",
-    "savefig.facecolor": "white",
     "svg.fonttype": "path",
     "svg.hashsalt": "mre-bench-leaderboard",
 }
