@@ -9,11 +9,9 @@ from typing import Any
 
 import torch
 
+from benchmark.learning.tracks import WEIGHTS_NAME as WEIGHTS_NAME  # the trainer's, per track
 from benchmark.mappo.features import input_size
 from benchmark.mappo.model import Actor
-
-WEIGHTS_NAME = "weights.pt"
-"""What a training run writes and a submission ships, per track."""
 
 
 class WeightsError(ValueError):
