@@ -15,6 +15,7 @@ from benchmark import PACKAGE_ROOT
 from benchmark.api.policy import RobotContext
 from benchmark.dataset import load_dataset
 from benchmark.harness.submission import load_submission, read_manifest
+from benchmark.learning.selection import selection_keys
 from benchmark.mappo.acting import (
     greedy_factory,
     random_direction_factory,
@@ -24,7 +25,7 @@ from benchmark.mappo.acting import (
 from benchmark.mappo.config import MappoConfig
 from benchmark.mappo.features import input_size
 from benchmark.mappo.model import Actor
-from benchmark.mappo.validation import validate, validation_keys
+from benchmark.mappo.validation import validate
 from benchmark.mappo.weights import WeightsError, load_weights, save_weights
 from benchmark.sim.episode import run_episode
 from benchmark.sim.metrics import episode_metrics
@@ -53,7 +54,7 @@ def test_the_benchmark_plays_the_actor_as_the_validation_does(
     recurrent: bool, test_policy: str
 ) -> None:
     actor = _actor(4, recurrent)
-    keys = validation_keys(USAR)[::37][:4]
+    keys = selection_keys(USAR)[::37][:4]
     config = MappoConfig(hidden=32, recurrent=recurrent, test_policy=test_policy)
     batched = validate(actor, config, keys)
     factory = sampling_factory if test_policy == "sample" else greedy_factory

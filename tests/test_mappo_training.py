@@ -33,8 +33,8 @@ TINY = MappoConfig(iterations=4, num_envs=2, rollout_steps=20, epochs=2, minibat
 @pytest.fixture(autouse=True)
 def few_validation_episodes(monkeypatch: pytest.MonkeyPatch) -> None:
     """Three validation episodes instead of 160, so a tiny run validates in a second."""
-    every = validation.validation_keys
-    monkeypatch.setattr(validation, "validation_keys", lambda ds: every(ds)[::53][:3])
+    every = validation.selection_keys
+    monkeypatch.setattr(validation, "selection_keys", lambda ds: every(ds)[::53][:3])
 
 
 def _rows(path: Path) -> list[dict[str, str]]:

@@ -1,7 +1,8 @@
 """``mre-bench train`` and ``train-compare`` for a submission whose ``training.toml`` says
-``algorithm = "mappo"`` (``baselines/mappo``): MAPPO's training with TorchRL (the ``marl``
-extra) and its check. ``benchmark.cli.train`` dispatches here on that field; what both methods
-do alike is ``benchmark.cli.train_common``, which this imports (never ``benchmark.cli.train``)."""
+``algorithm = "mappo"`` (``baselines/mappo``): MAPPO's training on the batched environment
+(PyTorch only) and its check. ``benchmark.cli.train`` dispatches here on that field; what both
+methods do alike is ``benchmark.cli.train_common``, which this imports (never
+``benchmark.cli.train``)."""
 
 from __future__ import annotations
 
@@ -34,12 +35,11 @@ def train_mappo(submission: Path, dataset: str | None, track: Path, iterations: 
     from benchmark.learning.tracks import WEIGHTS_NAME
     from benchmark.mappo.config import CONFIG_NAME, MappoConfigError, load_config
     from benchmark.mappo.curves import plot_learning_curve
-    from benchmark.mappo.extra import MissingExtraError
     from benchmark.mappo.train import LOG_NAME, TrainingError, train
 
-    if device != "cpu" or tensorboard:
-        raise fail(f"{track / CONFIG_NAME}: MAPPO trains on the CPU and logs to log.csv only "
-                   "(no --device cuda, no --tensorboard)")  # fmt: skip
+    if tensorboard:
+        raise fail(f"{track / CONFIG_NAME}: MAPPO logs to log.csv and selection.csv only "
+                   "(no --tensorboard)")  # fmt: skip
     try:
         name = read_manifest(submission).name
         config = load_config(track)
@@ -48,19 +48,19 @@ def train_mappo(submission: Path, dataset: str | None, track: Path, iterations: 
     check_dataset(track / CONFIG_NAME, config.dataset, dataset)
     folder = training_folder(out, name, dataset, seed)
     total = iterations or config.iterations
-    bar = progress_bar(err, "training {task.description}", "team reward {task.fields[reward]}",
+    bar = progress_bar(err, "training {task.description}", "return {task.fields[reward]}",
                        "steps {task.fields[steps]}")  # fmt: skip
     task = bar.add_task(name, total=total, reward="-", steps="-")
 
     def progress(done: int, all_: int, row: dict) -> None:
-        reward = "-" if row["team_reward"] == "" else f"{row['team_reward']:.1f}"
+        reward = "-" if row["score_return"] == "" else f"{row['score_return']:.1f}"
         steps = "-" if row["steps"] == "" else f"{row['steps']:.0f}"
         bar.update(task, completed=done, reward=reward, steps=steps)
 
     try:
         with resumable(folder), bar:
-            train(config, folder, seed, total, resume, progress)
-    except (MissingExtraError, TrainingError, ValueError) as exc:
+            train(config, folder, seed, total, resume, progress, device)
+    except (TrainingError, ValueError) as exc:
         raise fail(str(exc)) from None
     plot_learning_curve(folder / LOG_NAME, folder / CURVE_NAME)
     stdout.print(f"training run: {folder} (weights {folder / WEIGHTS_NAME})")

@@ -1,15 +1,15 @@
-"""MAPPO (Yu et al. 2022) trained with TorchRL on the PettingZoo environment, as bundled in
-``baselines/mappo``: a second learned baseline, trained with a MARL library nobody here wrote.
+"""MAPPO (Yu et al. 2022) as bundled in ``baselines/mappo``, trained with the paper's recipe on
+the batched environment, in plain PyTorch.
 
-``config``: the training configuration (``training.toml``); ``inputs``: what the actor sees,
-built from a protocol observation by the environment's own encoders; ``model``: the shared actor
-(plain PyTorch, what ships); ``weights``: the shipped file; ``acting``: the benchmark policies
-(trained actor, random direction); ``torchrl_parts``: the environment wrapper, the actor and
-critic as TorchRL modules, the PPO loss; ``train``: the training loop, checkpoints, resume;
-``curves``: its plot; ``compare``: the trained actor against its untrained and random-direction
-controls. TorchRL and TensorDict are imported only by ``torchrl_parts`` and ``train`` (the
-``marl`` extra), so the benchmark and the shipped policy need plain PyTorch only. It uses
-``benchmark.envs`` and ``benchmark.learning`` (what every method's training shares), never
-``benchmark.dme_drl``; only the command line and the bundled ``baselines/mappo`` submission
-import it.
+``config``: the training configuration (``training.toml``); ``features``: what the networks
+read (the egocentric image and sector numbers), built from a protocol observation with the
+public interface alone; ``model``: the networks (the shared actor is what ships);
+``weights``: the shipped file; ``acting``: the benchmark policies (sampled, greedy, random
+direction); ``rollout``: collecting a batch from the batched environment; ``value_norm`` and
+``ppo``: the update; ``validation``: playing the frozen validation episodes; ``train``: the
+run, checkpoints, resume, selection; ``curves``: its plot; ``compare``: the trained actor
+against its untrained and random-direction controls. The benchmark and the shipped policy
+need PyTorch and the public interface only. It uses ``benchmark.envs`` and
+``benchmark.learning`` (what every method's training shares), never ``benchmark.dme_drl``;
+only the command line and the bundled ``baselines/mappo`` submission import it.
 """

@@ -14,29 +14,30 @@ import torch
 
 from benchmark.dataset import load_dataset
 from benchmark.learning.compare import CONTROLS, Report, compare_factories
-from benchmark.mappo.acting import actor_factory, random_direction_factory
-from benchmark.mappo.model import Actor, input_scale
+from benchmark.mappo.acting import greedy_factory, random_direction_factory, sampling_factory
+from benchmark.mappo.features import input_size
+from benchmark.mappo.model import Actor
 from benchmark.mappo.weights import load_weights
 
 
 def untrained_actor(meta: dict, seed: int) -> Actor:
-    """The shipped architecture freshly initialised as training initialises it (PyTorch's
-    default initialisation, then the small last layer), from ``seed``, in a forked generator so
-    the caller's is untouched."""
-    shape, n, t_max = tuple(meta["shape"]), int(meta["n_robots"]), int(meta["t_max"])
-    with torch.random.fork_rng():
-        torch.manual_seed(seed)
-        actor = Actor(input_scale(shape, n, t_max), int(meta["hidden"]), int(meta["depth"]))
+    """The shipped architecture freshly initialised as training initialises it (orthogonal
+    weights, the small last layer), from ``seed``."""
+    actor = Actor(input_size(int(meta["radius"])), int(meta["hidden"]), int(meta["layers"]),
+                  bool(meta["recurrent"]), torch.Generator().manual_seed(seed),
+                  sector_head=bool(meta.get("sector_head", False)))  # fmt: skip
     return actor.eval()
 
 
 def compare(weights: Path, dataset: str | None = None, maps: int = 20, seed: int = 0,
             progress: Callable[[int, int], None] | None = None) -> Report:  # fmt: skip
-    """Play ``maps`` training maps of ``dataset`` (default: the weights') by each policy."""
+    """Play ``maps`` training maps of ``dataset`` (default: the weights') by each policy, the
+    trained and the untrained actor choosing as the shipped policy does."""
     meta, trained = load_weights(weights)
     ds = load_dataset(dataset or str(meta["dataset"]))
+    play = sampling_factory if meta.get("test_policy") == "sample" else greedy_factory
     controls = {
-        CONTROLS[0]: actor_factory(untrained_actor(meta, seed)),
-        CONTROLS[1]: random_direction_factory(),
+        CONTROLS[0]: play(untrained_actor(meta, seed)),
+        CONTROLS[1]: random_direction_factory(trained),
     }
-    return compare_factories(ds, actor_factory(trained), controls, maps, seed, progress)
+    return compare_factories(ds, play(trained), controls, maps, seed, progress)

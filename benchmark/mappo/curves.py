@@ -14,8 +14,8 @@ from benchmark.learning.curves import Losses, Panel
 
 WINDOW = 10
 """Iterations in the moving average (about 100 episodes)."""
-COLUMNS = ("iteration", "frames", "episodes", "completed", "steps", "team_reward", "loss_critic",
-           "entropy")  # fmt: skip
+COLUMNS = ("iteration", "frames", "episodes", "completed", "steps", "score_return",
+           "value_loss", "entropy")  # fmt: skip
 
 
 def read_log(path: Path) -> dict[str, np.ndarray]:
@@ -29,11 +29,11 @@ def plot_learning_curve(log: Path, path: Path) -> None:
     with np.errstate(invalid="ignore", divide="ignore"):
         share = data["completed"] / data["episodes"]
     panels = [
-        Panel(data["team_reward"], "reward per episode (all robots)"),
+        Panel(data["score_return"], "return per episode (score reward, each robot)"),
         Panel(data["steps"], "steps per episode (T_max if not complete)"),
         Panel(share, "episodes explored to the end"),
     ]
-    losses = Losses(data["loss_critic"], "critic loss", "critic loss", data["entropy"],
+    losses = Losses(data["value_loss"], "value loss", "value loss", data["entropy"],
                     "policy entropy", "entropy (nats)",
                     f"critic and policy (mean of last {WINDOW} iterations)",
                     "upper right")  # fmt: skip

@@ -32,6 +32,8 @@ import numpy as np
 import torch
 
 from benchmark.learning import checkpoints
+from benchmark.learning.devices import check_device
+from benchmark.learning.selection import LAST_WEIGHTS, SELECTION_NAME, SNAPSHOTS
 from benchmark.mappo.config import MappoConfig
 from benchmark.mappo.features import SECTOR_FEATURES, input_size
 from benchmark.mappo.model import Actor, Critic
@@ -42,9 +44,6 @@ from benchmark.mappo.value_norm import ValueNorm
 from benchmark.mappo.weights import WEIGHTS_NAME, save_weights
 
 LOG_NAME = "log.csv"
-SELECTION_NAME = "selection.csv"
-SNAPSHOTS = "snapshots"
-LAST_WEIGHTS = "weights-last.pt"
 LOG_FIELDS = ("iteration", "frames", "episodes", "completed", "steps", "score_return",
               "coverage", *STATS, "seconds")  # fmt: skip
 SELECTION_FIELDS = ("iteration", "episodes", "steps", "distance", "completed")
@@ -67,7 +66,7 @@ class Trainer:
             raise TrainingError(f"rollout_steps ({config.rollout_steps}) must be a multiple of "
                                 f"chunk_length ({config.chunk_length})")  # fmt: skip
         self.config, self.out, self.seed = config, out, seed
-        self.device = torch.device(device)
+        self.device = check_device(device, TrainingError)
         torch.set_num_threads(config.threads)
         init, episodes, sampling = np.random.SeedSequence(seed).spawn(3)
         self.collector = Collector(config, self.device)
@@ -196,7 +195,8 @@ class Trainer:
             self.sampler.set_state(state["sampler"].cpu())
             self.episode_rng.bit_generator.state = meta["episode_rng"]
             self.iteration, self.frames = int(meta["iteration"]), int(meta["frames"])
-            self.best = tuple(meta["best"]) if meta["best"] else None  # type: ignore[assignment]
+            best = meta["best"]
+            self.best = (float(best[0]), int(best[1])) if best else None
             self.since_best = int(meta["since_best"])
         except (OSError, RuntimeError, KeyError, TypeError, ValueError, EOFError) as exc:
             raise TrainingError(f"{folder}: the checkpoint does not load ({exc})") from None
@@ -207,7 +207,9 @@ class Trainer:
 def train(config: MappoConfig, out: Path, seed: int, iterations: int | None = None,
           resume: bool = False, progress: Progress | None = None,
           device: str = "cpu") -> Trainer:  # fmt: skip
-    """Train (or resume) into ``out``; refuses to overwrite a run without ``resume``."""
+    """Train (or resume) into ``out`` on ``device``; refuses to overwrite a run without
+    ``resume``."""
+    check_device(device, TrainingError)
     if not resume and (out / LOG_NAME).exists():
         raise TrainingError(f"{out} holds a training run: pass --resume, or another --out")
     out.mkdir(parents=True, exist_ok=True)

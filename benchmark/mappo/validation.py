@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from benchmark.dataset import Dataset, load_dataset
+from benchmark.learning.selection import selection_keys
 from benchmark.mappo.config import MappoConfig
 from benchmark.mappo.model import Actor, masked_logits
 from benchmark.mappo.rollout import env_inputs, make_env
@@ -37,13 +38,6 @@ class Validation:
     """Share of the episodes explored to the end."""
     each: tuple[tuple[float, float, bool], ...] = ()
     """Every episode's (steps as scored, distance, completed), in the order of the keys."""
-
-
-def validation_keys(ds: Dataset) -> list[EpisodeKey]:
-    """Every validation map, condition and start corner, replicate 0."""
-    if ds.split_size(SPLIT) == 0:
-        raise ValueError(f"dataset {ds.id} has no validation split to select checkpoints on")
-    return [k for k in ds.episode_keys(SPLIT) if k.replicate == 0]
 
 
 def _options(ds: Dataset, key: EpisodeKey) -> dict[str, object]:
@@ -70,10 +64,11 @@ def _directions(logits: torch.Tensor, masks: torch.Tensor, rngs: list[np.random.
 
 # Why this is long: the slots' episodes, their generators and their scores move in one loop.
 def validate(actor: Actor, config: MappoConfig, keys: list[EpisodeKey] | None = None) -> Validation:
-    """The actor's play of ``keys`` (default: :func:`validation_keys`) as the shipped policy
-    plays (``config.test_policy``)."""
+    """The actor's play of ``keys`` (default: every validation episode,
+    :func:`benchmark.learning.selection.selection_keys`) as the shipped policy plays
+    (``config.test_policy``)."""
     ds = load_dataset(config.dataset)
-    keys = keys or validation_keys(ds)
+    keys = keys or selection_keys(ds)
     env = make_env(config, SPLIT, num_envs=len(keys))
     rules, n = env.rules, env.n_robots
     rngs = None
@@ -100,11 +95,7 @@ def validate(actor: Actor, config: MappoConfig, keys: list[EpisodeKey] | None = 
                     m = episode_metrics(trajectory, rules)
                     scores[int(slot)] = (float(m.steps if m.completed else rules.t_max),
                                          m.distance, m.completed)  # fmt: skip
-    steps, distance, completed = (np.array(v, dtype=float) for v in zip(*scores, strict=True))
-    return Validation(
-        len(keys),
-        float(steps.mean()),
-        float(distance.mean()),
-        float(completed.mean()),
-        tuple(scores),
-    )  # type: ignore[arg-type]
+    each = tuple(s for s in scores if s is not None)
+    steps, distance, completed = (np.array(v, dtype=float) for v in zip(*each, strict=True))
+    return Validation(len(keys), float(steps.mean()), float(distance.mean()),
+                      float(completed.mean()), each)  # fmt: skip
