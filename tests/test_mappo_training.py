@@ -6,11 +6,13 @@ value normaliser compute what they claim."""
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import pytest
 import torch
 
+from benchmark.learning.checkpoints import MACHINE
 from benchmark.mappo import validation
 from benchmark.mappo.config import MappoConfig
 from benchmark.mappo.ppo import gae
@@ -79,6 +81,9 @@ def test_a_run_killed_between_checkpoints_resumes_bit_for_bit(tmp_path: Path) ->
         assert _rows(tmp_path / "whole" / name) == _rows(tmp_path / "cut" / name)
     shipped = [load_weights(tmp_path / f / WEIGHTS_NAME)[1].state_dict() for f in ("whole", "cut")]
     assert _same(*shipped)
+    sessions = json.loads((tmp_path / "cut" / MACHINE).read_text())
+    assert [s["from_episode"] for s in sessions] == [0, 2]  # where each session started
+    assert sessions[0]["threads"] == TINY.threads and sessions[0]["torch"] == torch.__version__
 
 
 def test_a_run_refuses_to_overwrite_and_a_resume_another_configuration(tmp_path: Path) -> None:

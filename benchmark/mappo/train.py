@@ -167,7 +167,8 @@ class Trainer:
     # ------------------------------------------------------------------------------ checkpoints
 
     def save_checkpoint(self) -> None:
-        """Everything a resume needs (``benchmark.checkpoints``: replaced whole, atomically)."""
+        """Everything a resume needs (``benchmark.learning.checkpoints``: replaced whole,
+        atomically)."""
         tmp = checkpoints.fresh_folder(self.out)
         torch.save({"actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
                     "actor_optim": self.optimisers[0].state_dict(),
@@ -217,6 +218,7 @@ def train(config: MappoConfig, out: Path, seed: int, iterations: int | None = No
     trainer = Trainer(config, out, seed, device)
     if resume and (out / LOG_NAME).exists():
         trainer.load_checkpoint()
+    checkpoints.record_machine(out, trainer.iteration, config.threads)
     started, cpu = time.monotonic(), time.process_time()
     trainer.run(iterations or config.iterations, progress)
     _add_timing(out, time.monotonic() - started, time.process_time() - cpu, trainer.iteration)
