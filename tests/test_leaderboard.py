@@ -493,8 +493,9 @@ def test_a_method_trained_per_track_shows_each_tracks_training_split(
     site = build(scores_path, tmp_path / "site", inputs[1], replays_per_method=0).parent
     text = (site / method_page("random_walk")).read_text(encoding="utf-8")
     assert '<th scope="row">trained</th><td>yes, per track (below)</td>' in text
-    for split in ("usar-v1/train", "floorplan-v1/train"):
-        assert f'<th scope="row">trained on</th><td>{split}</td>' in text
+    # Each split marked as the track's own family's (usar-v1's) or a transfer (usar-v1-copy's).
+    for split, kind in (("usar-v1/train", "own"), ("floorplan-v1/train", "transfer")):
+        assert f'<th scope="row">trained on</th><td>{split} <span class="tag {kind}"' in text
 
 
 # ----------------------------------------------------------------- reading it as a researcher
@@ -557,7 +558,7 @@ def test_overview_comes_first_and_every_track_is_there(site: Path, scores: Score
     tracks = [text.index(f'id="{t}--overview"') for t in ("usar-v1", "floorplan-v1", "large-v1")]
     assert tracks == sorted(tracks)
     assert tracks[-1] < text.index('class="ranking"') and tracks[0] < text.index("<figure")
-    assert "No record of large-v1 is committed" in text and "docs/datasets.md" in text
+    assert "No record of large-v1 is scored here" in text and "docs/datasets.md" in text
     assert "usar-v2 is usar-v1 with a validation split" in text
     assert "byte for byte, so methods are ranked on usar-v1." in text
     assert "Overall rank: the mean over the track" in text
@@ -652,7 +653,7 @@ def test_each_method_is_listed_once_and_links_its_readme(
     text = (site / "index.html").read_text(encoding="utf-8")
     methods = re.search(r'<section id="methods">.*?</section>', text, flags=re.S)
     assert methods and methods.group(0).count("<dt>") == 2
-    assert "on usar-v1 test, usar-v1-copy test" in methods.group(0)
+    assert "on usar-v1 test; usar-v1-copy test" in methods.group(0)
     nf = (site / method_page("nearest_frontier")).read_text(encoding="utf-8")
     assert f'href="{readme_page("nearest_frontier")}"' in nf
     assert (site / readme_page("nearest_frontier")).is_file()

@@ -4,7 +4,9 @@ The site opens from disk (``file://``), needs no server and loads nothing from t
 
 - ``index.html``: first, per track (usar-v1 first), the overview of
   :mod:`benchmark.leaderboard.overview` (method x condition, significance against the reference,
-  overall rank) and the claims panel (:mod:`benchmark.leaderboard.claims`); then per dataset and
+  overall rank), the claims panel (:mod:`benchmark.leaderboard.claims`) and the generalisation
+  view (:mod:`benchmark.leaderboard.generalisation`: each learned method on every test track,
+  against the reference, the track its weights trained on marked); then per dataset and
   condition the ranking of :attr:`Scores.rankings` with its compact letters, every headline metric
   and its interval, and the comparison figures. A click on a column header sorts the table
   (``static/sort.js``); without JavaScript the same header is a plain link to a copy of the page
@@ -47,8 +49,9 @@ from benchmark.leaderboard.csv_tables import (
     write_csv,
 )
 from benchmark.leaderboard.figures import dataset_figures, method_figures
+from benchmark.leaderboard.generalisation import generalisation, generalisation_csv
 from benchmark.leaderboard.heldout_view import heldout_views
-from benchmark.leaderboard.letters_view import Letters, all_letters
+from benchmark.leaderboard.letters_view import Arrays, Letters, all_letters, record_steps
 from benchmark.leaderboard.overview import overview, track_order
 from benchmark.leaderboard.pages import (
     DatasetView,
@@ -176,16 +179,19 @@ def _write_site(
     datasets = [site.dataset_view(dataset, work, step) for dataset in site.datasets]
     methods, gifs = site.method_views(work, records_root, isolated, step)
     for view in datasets:
-        view.heldout = heldout_views(heldout, view.id, site.swatches, set(methods))
+        view.heldout = heldout_views(heldout, view.id, site.swatches, set(methods),
+                                     site.entry_map)  # fmt: skip
     if heldout is not None:
         (work / HELDOUT_FILE).write_text(heldout.model_dump_json(indent=1) + "\n", "utf-8")
     step.total = step.done + len(gifs)
     draw_gifs(gifs, workers, step)
     claims = claim_views(site.entry_map, scores.reference)
     readmes = site.readmes(work, records_root)
+    transfer = generalisation(scores, records_root, site.arrays, site.swatches)
     csvs = [*site.csvs, claims_csv(claims)]
+    csvs += [generalisation_csv(transfer)] if transfer.rows else []
     write_csv(work, csvs)
-    write_pages(work, scores, datasets, methods, site.swatches, claims, readmes)
+    write_pages(work, scores, datasets, methods, site.swatches, claims, readmes, transfer)
     write_static(work, site.styles, site.swatches)
     (work / SITE_MARKER).write_text(
         "Built by `mre-bench leaderboard build`; the next build replaces this folder.\n",
@@ -208,6 +214,8 @@ class _Site:
     """Per dataset, the replays of every method: :func:`replay_choices`."""
     letters: dict[tuple[str, str], Letters]
     """(dataset, condition) -> its ranking's compact letters."""
+    arrays: dict[tuple[str, str], Arrays | None]
+    """(name, dataset) -> the steps of its records (:func:`record_steps`)."""
     csvs: list[CsvTable]
     """The CSV files of the tables made so far."""
 
@@ -233,9 +241,10 @@ class _Site:
         for dataset in datasets:
             conditions = [c for c, _ in conditions_of(by_dataset.get(dataset, []))]
             choices[dataset] = replay_choices(conditions, replays_per_method)
-        letters = all_letters(scores, records_root)
+        arrays = record_steps(scores, records_root)
+        letters = all_letters(scores, records_root, arrays)
         return cls(scores, by_dataset, rankings, datasets, styles, swatches, entry_map, choices,
-                   letters, [])  # fmt: skip
+                   letters, arrays, [])  # fmt: skip
 
     def steps(self) -> int:
         """How much there is to draw, for the progress bar."""

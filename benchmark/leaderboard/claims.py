@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from benchmark.leaderboard.plots import condition
-from benchmark.leaderboard.text import interval_text, method_page
+from benchmark.leaderboard.text import entry_trained, interval_text, method_page
 from benchmark.scoring.scores import RANK_METRIC, Entry, Interval
 
 
@@ -65,6 +65,8 @@ class ClaimView:
     """Why there is no answer (no scored record of the method or of the reference)."""
     runs: str = ""
     """Over how many training runs the answer is, in words (one run: episodes' variation only)."""
+    trained: str = ""
+    """The split the method's weights on the claim's track came from (:func:`entry_trained`)."""
 
 
 def runs_text(entry: Entry) -> str:
@@ -112,7 +114,6 @@ def claim_views(entries: dict[tuple[str, str], Entry], reference: str) -> list[C
             continue
         rows = [r for c in claim.conditions if (r := _row(claim, entry, c, reference))]
         missing = "" if rows else f"{claim.method} has none of these conditions on {claim.dataset}"
-        views.append(
-            ClaimView(claim, claimed, method_page(claim.method), rows, missing, runs_text(entry))
-        )
+        views.append(ClaimView(claim, claimed, method_page(claim.method), rows, missing,
+                               runs_text(entry), entry_trained(entry)))  # fmt: skip
     return views

@@ -56,7 +56,7 @@ def ranking_csv(ranking: Ranking, entries: dict[tuple[str, str], Entry],
     header = ["position", "letters", "method"]
     header += [f"{m}_{part}" for m in metrics for part in ("mean", "low", "high")]
     header += ["diff_steps_mean", "diff_steps_low", "diff_steps_high", "won", "tied", "failed"]
-    header += ["runs"]
+    header += ["runs", "trained_on"]
     rows: list[list[Cell]] = []
     for position, rr in enumerate(ranking.rows, start=1):
         entry = entries.get((rr.name, ranking.dataset))
@@ -69,20 +69,20 @@ def ranking_csv(ranking: Ranking, entries: dict[tuple[str, str], Entry],
         vs = cond.metrics["steps"].vs_reference if cond and "steps" in cond.metrics else None
         d = vs.difference if vs else None
         row += [d.mean, d.low, d.high, vs.won, vs.tied] if vs and d else [None] * 5
-        rows.append(
-            [*row, cond.failed if cond else None, len(entry.training_runs) if entry else None]
-        )
+        runs = len(entry.training_runs) if entry else None
+        trained = entry.trained_on if entry and entry.trained else None
+        rows.append([*row, cond.failed if cond else None, runs, trained])
     return CsvTable(f"{CSV}/{slug(ranking.dataset)}--{slug(ranking.condition)}.csv", header, rows)
 
 
 def overview_csv(view: Overview) -> CsvTable:
     """A track's overview: overall rank, then each condition's mean steps and verdict."""
-    header = ["position", "method", "mean_rank", "mean_normalised_steps"]
+    header = ["position", "method", "mean_rank", "mean_normalised_steps", "trained_on"]
     for c, _ in view.conditions:
         header += [f"{c}_steps", f"{c}_low", f"{c}_high", f"{c}_vs_reference", f"{c}_letters"]
     rows: list[list[Cell]] = []
     for r in view.rows:
-        row: list[Cell] = [r.position, r.name, r.mean_rank, r.normalised]
+        row: list[Cell] = [r.position, r.name, r.mean_rank, r.normalised, r.trained_on]
         for cell in r.cells:
             if cell is None:
                 row += [None] * 5

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from benchmark.leaderboard.text import interval_text, method_page, slug
+from benchmark.leaderboard.text import entry_trained, interval_text, method_page, slug
 from benchmark.scoring.heldout import RULE, HeldoutComparison, HeldoutRow, HeldoutTrack
-from benchmark.scoring.scores import RANK_METRIC, Interval
+from benchmark.scoring.scores import RANK_METRIC, Entry, Interval
 
 
 @dataclass
@@ -20,6 +20,8 @@ class HeldoutRowView:
     difference: tuple[str, str] | None
     flagged: bool
     maps: str
+    trained: str = ""
+    """The split a learned method's weights on this track came from (:func:`entry_trained`)."""
 
 
 @dataclass
@@ -40,7 +42,7 @@ def _text(iv: Interval | None, signed: bool = False) -> tuple[str, str] | None:
     return None if iv is None else interval_text(iv, RANK_METRIC, signed)
 
 
-def _row(r: HeldoutRow, swatches: dict[str, str], pages: set[str]) -> HeldoutRowView:
+def _row(r: HeldoutRow, swatches: dict[str, str], pages: set[str], trained: str) -> HeldoutRowView:
     return HeldoutRowView(
         name=r.name,
         href=method_page(r.name) if r.name in pages else "",
@@ -50,19 +52,27 @@ def _row(r: HeldoutRow, swatches: dict[str, str], pages: set[str]) -> HeldoutRow
         difference=_text(r.difference, True),
         flagged=r.flagged,
         maps=f"{r.public_maps} / {r.heldout_maps}",
+        trained=trained,
     )
 
 
-def _view(track: HeldoutTrack, swatches: dict[str, str], pages: set[str]) -> HeldoutView:
-    rows = [_row(r, swatches, pages) for r in track.rows]
+def _view(
+    track: HeldoutTrack, swatches: dict[str, str], pages: set[str],
+    entries: dict[tuple[str, str], Entry],
+) -> HeldoutView:  # fmt: skip
+    rows = [_row(r, swatches, pages, entry_trained(entries.get((r.name, track.track))))
+            for r in track.rows]  # fmt: skip
     return HeldoutView(f"heldout-{slug(track.round)}", track.round, track.manifest_sha256,
                        track.seed, RULE, rows)  # fmt: skip
 
 
 def heldout_views(
-    comparison: HeldoutComparison | None, dataset: str, swatches: dict[str, str], pages: set[str]
-) -> list[HeldoutView]:
-    """The held-out tables of one track (none without a comparison: the page is unchanged)."""
+    comparison: HeldoutComparison | None, dataset: str, swatches: dict[str, str], pages: set[str],
+    entries: dict[tuple[str, str], Entry] | None = None,
+) -> list[HeldoutView]:  # fmt: skip
+    """The held-out tables of one track (none without a comparison: the page is unchanged);
+    ``entries`` per (method, dataset), for the split each learned method's weights came from."""
     if comparison is None:
         return []
-    return [_view(t, swatches, pages) for t in comparison.tracks if t.track == dataset]
+    return [_view(t, swatches, pages, entries or {}) for t in comparison.tracks
+            if t.track == dataset]  # fmt: skip

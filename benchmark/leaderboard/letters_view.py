@@ -112,11 +112,20 @@ def ranking_letters(
     return Letters(compact_letters(names, _adjacent(ranking)), False)
 
 
-def all_letters(scores: Scores, records_root: Path) -> dict[tuple[str, str], Letters]:
-    """(dataset, condition) -> the letters of its ranking."""
-    # One record per (name, dataset), the test split's where there are several.
+def record_steps(scores: Scores, records_root: Path) -> dict[tuple[str, str], Arrays | None]:
+    """(name, dataset) -> :func:`step_arrays` of its entry, the test split's where there are
+    several: the records read once for every view that compares episodes."""
     chosen = {
         (e.name, e.dataset): e for e in sorted(scores.entries, key=lambda e: e.split == "test")
     }
-    arrays = {key: step_arrays(e, records_root) for key, e in chosen.items()}
+    return {key: step_arrays(e, records_root) for key, e in chosen.items()}
+
+
+def all_letters(
+    scores: Scores, records_root: Path, arrays: dict[tuple[str, str], Arrays | None] | None = None
+) -> dict[tuple[str, str], Letters]:
+    """(dataset, condition) -> the letters of its ranking (``arrays``: :func:`record_steps`,
+    read here when not given)."""
+    if arrays is None:
+        arrays = record_steps(scores, records_root)
     return {(r.dataset, r.condition): ranking_letters(r, arrays, scores) for r in scores.rankings}

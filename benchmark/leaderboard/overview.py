@@ -17,7 +17,7 @@ from benchmark.dataset import SPECS
 from benchmark.dataset.bundled import SHARES_TEST_OF
 from benchmark.leaderboard.letters_view import Letters
 from benchmark.leaderboard.plots import condition
-from benchmark.leaderboard.text import interval_text, method_page
+from benchmark.leaderboard.text import entry_trained, interval_text, method_page
 from benchmark.scoring.scores import RANK_METRIC, Entry, Interval, Ranking
 
 OVERALL_RULE = (
@@ -31,8 +31,8 @@ MARKS = {"better": "▲", "worse": "▼", "same": "", "reference": ""}
 
 NO_RECORDS: dict[str, str] = {
     "large-v1": (
-        "No record of large-v1 is committed: it is a scaling track (100x100 and 200x200 maps, "
-        "T_max 30 000), and its full protocols are long: the coordinating baselines need minutes "
+        "No record of large-v1 is scored here: it is a scaling track (100x100 and 200x200 maps, "
+        "T_max 30 000), and its full protocols are long for the coordinating baselines, minutes "
         "per 200x200 episode, planning over an hour and a half in all (docs/datasets.md, "
         '"Records"). Run one with `mre-bench run baselines/<name> --dataset large-v1`, then '
         "`mre-bench score submissions/`."
@@ -95,6 +95,10 @@ class OverviewRow:
     cells: list[OverviewCell | None]
     counts: dict[str, int]
     """How many conditions are ``better``, ``same`` and ``worse`` than the reference."""
+    trained: str = ""
+    """How its weights on this track are named (:func:`entry_trained`); empty if untrained."""
+    trained_on: str | None = None
+    """The split a learned method's weights on this track learned from."""
 
 
 @dataclass
@@ -163,6 +167,7 @@ def overview(
         view.rows.append(OverviewRow(
             position, name, method_page(name) if entry else "", swatches.get(name, ""),
             name == reference, float(ranks[i].mean()), float(normalised[i]), cells, counts,
+            entry_trained(entry), entry.trained_on if entry and entry.trained else None,
         ))  # fmt: skip
     for rk in rankings:
         marks = letters[track, rk.condition].letters

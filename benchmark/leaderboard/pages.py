@@ -18,6 +18,7 @@ from benchmark.leaderboard import markdown
 from benchmark.leaderboard.claims import ClaimView
 from benchmark.leaderboard.csv_tables import CSV
 from benchmark.leaderboard.figures import FigureView
+from benchmark.leaderboard.generalisation import GENERALISATION_CSV, Generalisation
 from benchmark.leaderboard.heldout_view import HeldoutView
 from benchmark.leaderboard.overview import MARKS, OVERALL_RULE, Overview
 from benchmark.leaderboard.plot_style import MethodStyle
@@ -25,13 +26,16 @@ from benchmark.leaderboard.readmes import ReadmeView
 from benchmark.leaderboard.replays import ReplayView
 from benchmark.leaderboard.tables import COLUMNS, Table, runs_text
 from benchmark.leaderboard.text import (
+    KIND_TEXT,
     PROTOCOL_PAGE,
+    entry_trained,
     interval_text,
     method_page,
     number,
     percent,
     slug,
     sorted_page,
+    training_kind,
     web_link,
 )
 from benchmark.scoring.scores import COVERAGE_POINTS, RANK_METRIC, ConditionScores, Entry, Scores
@@ -187,7 +191,8 @@ def _environment() -> Environment:
         lstrip_blocks=True,
         keep_trailing_newline=True,
     )
-    env.globals.update(COLUMNS=COLUMNS, sorted_page=sorted_page, method_page=method_page, slug=slug)
+    env.globals.update(COLUMNS=COLUMNS, sorted_page=sorted_page, method_page=method_page, slug=slug,
+                       training_kind=training_kind, KIND_TEXT=KIND_TEXT)  # fmt: skip
     return env
 
 
@@ -204,9 +209,10 @@ def track_rules() -> list[dict[str, Any]]:
 def write_pages(
     work: Path, scores: Scores, datasets: list[DatasetView], methods: dict[str, list[EntryView]],
     swatches: dict[str, str], claims: list[ClaimView], readmes: dict[str, ReadmeView],
+    transfer: Generalisation | None = None,
 ) -> None:  # fmt: skip
-    """Every page into ``work``: the index once per sort column, each method's and its README's,
-    the protocol."""
+    """Every page into ``work``: the index once per sort column (with the generalisation view
+    ``transfer``), each method's and its README's, the protocol."""
     env = _environment()
     common = {
         "scores": scores,
@@ -228,7 +234,8 @@ def write_pages(
             for v in datasets
         ]
         write(page, "index.html.j2", datasets=copies, sort_column=column, claims=claims,
-              overall_rule=OVERALL_RULE, marks=MARKS, entries=_methods_once(datasets))  # fmt: skip
+              overall_rule=OVERALL_RULE, marks=MARKS, entries=_methods_once(datasets),
+              transfer=transfer, transfer_csv=GENERALISATION_CSV)  # fmt: skip
     for name, views in methods.items():
         write(method_page(name), "method.html.j2", name=name, views=views,
               swatch=swatches.get(name, ""), reference=scores.reference)  # fmt: skip
@@ -243,12 +250,14 @@ def write_pages(
 
 
 def _methods_once(datasets: list[DatasetView]) -> list[tuple[Entry, list[str]]]:
-    """Each method once, in the order of the tracks, with every track it was scored on."""
+    """Each method once, in the order of the tracks, with every track it was scored on (and,
+    for a learned method, the split its weights there learned from)."""
     out: dict[str, tuple[Entry, list[str]]] = {}
     for view in datasets:
         for entry in view.entries:
             _, tracks = out.setdefault(entry.name, (entry, []))
-            tracks.append(f"{entry.dataset} {entry.split}")
+            trained = entry_trained(entry)
+            tracks.append(f"{entry.dataset} {entry.split}" + (f", {trained}" if trained else ""))
     return list(out.values())
 
 

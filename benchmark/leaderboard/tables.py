@@ -7,7 +7,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from benchmark.leaderboard.plots import condition
-from benchmark.leaderboard.text import interval_text, method_page, percent, slug, sort_value
+from benchmark.leaderboard.text import (
+    entry_trained,
+    interval_text,
+    method_page,
+    percent,
+    slug,
+    sort_value,
+)
 from benchmark.scoring.scores import METRICS, RANK_METRIC, Entry, Ranking
 
 
@@ -76,6 +83,8 @@ class Row:
     reference: bool
     failed: int
     cells: list[Cell]
+    trained: str = ""
+    """The split a learned method's weights on this track came from (:func:`entry_trained`)."""
 
     def value(self, key: str) -> str:
         if key == "rank":
@@ -175,7 +184,7 @@ def ranking_table(
                            and set(letters.get(r.name, ())) & set(letters.get(rr.name, ()))],
                 name=rr.name, href=method_page(rr.name) if entry else "",
                 swatch=swatches.get(rr.name, ""), reference=rr.name == reference,
-                failed=cond.failed if cond else 0, cells=cells)
+                failed=cond.failed if cond else 0, cells=cells, trained=entry_trained(entry))
         )  # fmt: skip
     return Table(f"{slug(ranking.dataset)}--{slug(ranking.condition)}", ranking.dataset,
                  ranking.condition, p_comm, episodes, rows)  # fmt: skip

@@ -1,12 +1,13 @@
-"""How names and numbers read on the site: the site's file names, slugs, manifest links, and
-numbers with their intervals as the tables show them."""
+"""How names and numbers read on the site: the site's file names, slugs, manifest links,
+numbers with their intervals as the tables show them, and the split a learned method's weights
+came from."""
 
 from __future__ import annotations
 
 import hashlib
 import re
 
-from benchmark.scoring.scores import Interval
+from benchmark.scoring.scores import Entry, Interval
 
 INDEX = "index.html"
 PROTOCOL_PAGE = "protocol.html"
@@ -77,3 +78,41 @@ def percent(share: float) -> str:
 
 def sort_value(value: float | None) -> str:
     return "" if value is None else repr(float(value))
+
+
+def entry_trained(entry: Entry | None) -> str:
+    """:func:`trained_note` of a scored entry, on its own dataset."""
+    return "" if entry is None else trained_note(entry.trained, entry.trained_on, entry.dataset)
+
+
+# ------------------------------------------------------------------------- training splits
+
+OWN = "own"
+"""Weights that learned from the track's own family of datasets (usar-v1 <- usar-v2/train)."""
+TRANSFER = "transfer"
+"""Weights that learned from another family's maps (large-v1 <- floorplan-v2/train)."""
+KIND_TEXT = {OWN: "trained here", TRANSFER: "transferred"}
+
+
+def family(dataset: str) -> str:
+    """A dataset's family: its name without its version (``usar-v2`` -> ``usar``)."""
+    return re.sub(r"-v\d+$", "", dataset)
+
+
+def training_kind(track: str, split: str | None) -> str:
+    """:data:`OWN` when ``split`` (``DATASET/SPLIT``) is of ``track``'s family, else
+    :data:`TRANSFER`; empty when the split is unknown."""
+    if not split:
+        return ""
+    return OWN if family(split.split("/", 1)[0]) == family(track) else TRANSFER
+
+
+def trained_note(trained: bool, split: str | None, track: str) -> str:
+    """How a list names a learned method's weights on ``track``: ``trained on usar-v2/train``,
+    ``trained on floorplan-v2/train (transferred)``; empty for a method that learned nothing."""
+    if not trained:
+        return ""
+    if not split:
+        return "trained, on an unknown split"
+    kind = training_kind(track, split)
+    return f"trained on {split}" + (" (transferred)" if kind == TRANSFER else "")
