@@ -4,7 +4,6 @@ submission (the smoke test: a few episodes of training, then evaluation)."""
 from __future__ import annotations
 
 import csv
-import dataclasses
 import hashlib
 import json
 import re
@@ -28,6 +27,7 @@ from benchmark.dme_drl.config import (
 )
 from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME, Trainer, TrainingError, train
 from benchmark.dme_drl.weights import WeightsError, load_weights
+from benchmark.envs.exploration import ExplorationEnv
 from benchmark.harness.submission import load_submission, read_manifest
 from benchmark.learning.checkpoints import MACHINE
 from benchmark.numerics import cpu_environment, cpu_model
@@ -40,8 +40,11 @@ TRACKS = sorted(p.parent.name for p in DME.glob("*/training.toml"))
 """The folders of DME-DRL's tracks, each with its training.toml."""
 SMALL = TrainingConfig(
     episodes=4, warmup_episodes=1, batch_size=8, replay_capacity=300, update_every=2,
-    lstm_hidden=16, critic_hidden=32, checkpoint_every=1,
+    lstm_hidden=16, critic_hidden=32, checkpoint_every=2, envs=3,
 )  # fmt: skip
+"""Blocks of episodes 0 (the warm-up), 1, and 2-3 (two at once on three slots, one idle)."""
+WIDE = {"COLUMNS": "400"}
+"""A console wide enough that an error's box does not break its message."""
 
 
 def _unwrapped(output: str) -> str:
@@ -62,13 +65,39 @@ def _digest(path: Path) -> str:
 
 @pytest.mark.slow
 def test_same_seed_gives_the_same_weights_and_another_seed_others(tmp_path: Path) -> None:
-    a = train(SMALL, tmp_path / "a", seed=5, episodes=3)
-    train(SMALL, tmp_path / "b", seed=5, episodes=3)
-    train(SMALL, tmp_path / "c", seed=6, episodes=3)
+    a = train(SMALL, tmp_path / "a", seed=5, episodes=4)
+    train(SMALL, tmp_path / "b", seed=5, episodes=4)
+    train(SMALL, tmp_path / "c", seed=6, episodes=4)
     assert a.updates > 0  # learning happened, so the weights moved
     assert _digest(tmp_path / "a" / WEIGHTS_NAME) == _digest(tmp_path / "b" / WEIGHTS_NAME)
     assert _digest(tmp_path / "a" / WEIGHTS_NAME) != _digest(tmp_path / "c" / WEIGHTS_NAME)
     assert (tmp_path / "a" / LOG_NAME).read_bytes() == (tmp_path / "b" / LOG_NAME).read_bytes()
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.slow
+def test_episodes_are_the_seed_s_whatever_the_slots(tmp_path: Path) -> None:
+    """Episode e is drawn as ExplorationEnv.reset(seed=episode_seed(e)) draws it, on one slot
+    or three; the first (the warm-up's only episode, played alone either way) is the same
+    episode played the same way."""
+    one = train(SMALL.model_copy(update={"envs": 1}), tmp_path / "one", seed=5, episodes=4)
+    train(SMALL, tmp_path / "three", seed=5, episodes=4)
+    rows_one, rows_three = _rows(tmp_path / "one" / LOG_NAME), _rows(tmp_path / "three" / LOG_NAME)
+    env = ExplorationEnv("usar-v1", reward="thesis")
+    for e, (r1, r3) in enumerate(zip(rows_one, rows_three, strict=True)):
+        env.reset(seed=one.episode_seed(e))
+        key = env.key
+        assert key is not None
+        drawn = [str(key.map_index), env.ds.conditions[key.condition].name,
+                 env.ds.manifest.start_corners[key.start]]  # fmt: skip
+        assert [r1["episode"], r1["map"], r1["condition"], r1["start"]] == [str(e), *drawn]
+        assert [r3["episode"], r3["map"], r3["condition"], r3["start"]] == [str(e), *drawn]
+    assert rows_one[0] == rows_three[0]
+    assert rows_one[-1] != rows_three[-1]  # later ones learn from other transitions
 
 
 @pytest.mark.slow
@@ -103,21 +132,22 @@ def test_a_resume_with_another_seed_or_configuration_is_refused(tmp_path: Path) 
 
 def test_running_out_of_time_is_not_terminal_but_completing_the_map_is(tmp_path: Path) -> None:
     trainer = Trainer(SMALL, tmp_path, seed=3)
-    ds = trainer.env.ds
-    full_rules = ds.rules
-    # The same episodes cut short at 15 steps: none can complete.
-    ds.rules = dataclasses.replace(full_rules, t_max=15)
+    env = trainer.collector.env
+    full = env.max_cycles
+    env.max_cycles = 15  # the same episodes cut short at 15 steps: none can complete
     try:
-        trainer.play_episode()
+        trainer.run(2)
     finally:
-        ds.rules = full_rules
+        env.max_cycles = full
     n = trainer.buffer.size
     assert n > 0 and not trainer.buffer.done[:n].any()
-    before = n
-    log = trainer.play_episode()
-    assert log.row["completed"] == 1
-    done = trainer.buffer.done[before : trainer.buffer.size]
-    assert done[-1] and not done[:-1].any()
+    assert [r["completed"] for r in _rows(tmp_path / LOG_NAME)] == ["0", "0"]
+    trainer.run(4)
+    rows = _rows(tmp_path / LOG_NAME)[2:]
+    assert [r["completed"] for r in rows] == ["1", "1"]
+    done = trainer.buffer.done[n : trainer.buffer.size]
+    assert len(done) == sum(int(r["transitions"]) for r in rows)
+    assert done.sum() == 2  # the last transition of each completed episode, none before
 
 
 @pytest.mark.slow
@@ -198,6 +228,22 @@ def test_the_shipped_policy_takes_each_datasets_weights_and_refuses_other_datase
     ctx = RobotContext(0, 2, (20, 20), 4, 4, 300, np.random.default_rng(0), "usar-v1")
     with pytest.raises(ValueError, match="trained for teams of 3 robots, not 2"):
         sub.factory(ctx)
+
+
+def test_the_device_is_checked_before_anything_runs(tmp_path: Path) -> None:
+    command = ["train", str(DME), "--dataset", "usar-v2", "--out", str(tmp_path / "cli")]
+    for device, message in [("tpu", "not a PyTorch device"), ("cuda:x", "not a PyTorch device"),
+                            ("xla", "training runs on cpu, cuda or mps")]:  # fmt: skip
+        with pytest.raises(TrainingError, match=re.escape(message)):
+            train(SMALL, tmp_path / "run", seed=0, device=device)
+        result = CliRunner().invoke(app, [*command, "--device", device], env=WIDE)
+        assert result.exit_code == 2 and message in _unwrapped(result.output)
+    if not torch.cuda.is_available():
+        with pytest.raises(TrainingError, match="sees no CUDA device"):
+            train(SMALL, tmp_path / "run", seed=0, device="cuda")
+        result = CliRunner().invoke(app, [*command, "--device", "cuda:1"], env=WIDE)
+        assert result.exit_code == 2 and "sees no CUDA device" in _unwrapped(result.output)
+    assert not (tmp_path / "run").exists() and not (tmp_path / "cli").exists()
 
 
 def test_train_command_errors_are_clear_and_exit_non_zero(tmp_path: Path) -> None:

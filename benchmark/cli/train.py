@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from benchmark.cli.console import err, fail, stdout
+from benchmark.cli.options import DeviceOption
 from benchmark.cli.train_common import (
     check_dataset,
     resumable,
@@ -43,7 +44,7 @@ def train_command(
     resume: Annotated[
         bool, typer.Option(help="Continue the run in --out from its checkpoint.")
     ] = False,
-    device: Annotated[str, typer.Option(help="cpu or cuda.")] = "cpu",
+    device: DeviceOption = "cpu",
     tensorboard: Annotated[bool, typer.Option(help="Also write a TensorBoard log.")] = False,
     ship: Annotated[
         bool,
@@ -66,8 +67,6 @@ def train_command(
     from benchmark.learning.shipping import CURVE_NAME, LOG_NAME
     from benchmark.learning.tracks import WEIGHTS_NAME, track_folder
 
-    if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
-        raise fail(f"--device must be cpu or cuda, not {device!r}")
     track = track_folder(submission, dataset)
     if settings and ship:
         raise fail("--ship ships what the track's training.toml trains; a run with --set is a "
@@ -134,7 +133,7 @@ def _train_with_bar(
 ) -> None:
     """:func:`train` with a progress bar; a bad run exits 2, an interrupted one 130."""
     from benchmark.cli.progress import progress_bar
-    from benchmark.dme_drl.train import EpisodeLog, TrainingError, train
+    from benchmark.dme_drl.train import EpisodeLog, TrainingError, describe_times, train
 
     bar = progress_bar(err, "training {task.description}", "episode reward {task.fields[reward]}",
                        "steps {task.fields[steps]}")  # fmt: skip
@@ -146,9 +145,10 @@ def _train_with_bar(
 
     try:
         with resumable(folder), bar:
-            train(config, folder, seed, total, resume, device, tensorboard, progress)
+            trainer = train(config, folder, seed, total, resume, device, tensorboard, progress)
     except (TrainingError, ValueError) as exc:
         raise fail(str(exc)) from None
+    stdout.print(describe_times(trainer.times))
 
 
 def compare_command(

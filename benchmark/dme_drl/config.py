@@ -52,6 +52,12 @@ class TrainingConfig(BaseModel):
     """Give the actor each direction's target distance (not in the original; see the README)."""
     threads: int = Field(1, gt=0)
     """PyTorch CPU threads; results are reproducible for a fixed number."""
+    envs: int = Field(16, gt=0)
+    """Training episodes played at once on the batched environment (``benchmark.dme_drl.collect``);
+    1 plays them one after another, as every run up to DME-DRL 1.7 did (the shipped runs: with
+    ``envs = 1`` a run retrains them bit for bit). Transitions and updates are the same
+    algorithm either way; which episodes' transitions fill the buffer in which order is not, so
+    another number is another run, as another seed is."""
     checkpoint_every: int = Field(50, gt=0)
     """Episodes between checkpoints (and at the end)."""
     select: bool = False

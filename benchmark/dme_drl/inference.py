@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from benchmark.dme_drl.features import SELF, DecisionInputs
-from benchmark.dme_drl.model import POOLED, Actor, decision_logits
+from benchmark.dme_drl.features import HISTORY, SELF, DecisionInputs
+from benchmark.dme_drl.model import POOLED, Actor, decision_logits, to_planes
 
 
 def code_planes() -> np.ndarray:
@@ -215,3 +215,68 @@ def reference_direction(actor: Actor, inputs: DecisionInputs) -> int:
     """The actor's highest-scoring allowed direction by PyTorch's forward pass, a batch of one."""
     with torch.no_grad():
         return int(decision_logits(actor, inputs).argmax(-1).item())
+
+
+class SlotsChooser:
+    """:class:`CachedChooser` for one robot of K episodes at once: each slot's last ``HISTORY``
+    frames' LSTM input projections kept (the blank frame's before its first decisions), so a
+    decision runs the conv stack on its one new frame, and every slot's decisions of a step are
+    one batch. The caller gives each decision's frames with the new one last, the others the
+    slot's previous decision's (``benchmark.dme_drl.team.TeamController`` keeps them so), and
+    :meth:`reset`s a slot whose episode starts. The arithmetic is the actor's, in PyTorch
+    (on its threads: numpy's BLAS would start its own), in another order than its LSTM kernel,
+    so near-ties go to the reference forward pass (:data:`MARGIN`), as :class:`CachedChooser`'s
+    do."""
+
+    def __init__(self, actor: Actor, k: int, shape: tuple[int, int]) -> None:
+        self.actor = actor
+        weights = {k: v.detach() for k, v in actor.lstm.named_parameters()}
+        self.w_ih, self.w_hh = weights["weight_ih_l0"], weights["weight_hh_l0"]
+        self.bias = weights["bias_ih_l0"] + weights["bias_hh_l0"]
+        blank = self._gates(np.full((1, *shape), -1, dtype=np.int8))
+        self.blank = blank.expand(HISTORY, -1)
+        self.gates = self.blank.unsqueeze(0).repeat(k, 1, 1)
+        self.referred = 0
+        """Decisions handed to the reference forward pass."""
+
+    def _gates(self, frames: np.ndarray) -> torch.Tensor:
+        """float32[B, 4H]: the LSTM's input projection of B int8 frames [B, H, W]."""
+        with torch.no_grad():
+            x = self.actor.conv(to_planes(torch.from_numpy(frames)))
+            return torch.addmm(self.bias, x, self.w_ih.T)
+
+    def reset(self, slot: int) -> None:
+        self.gates[slot] = self.blank
+
+    def logits(self, slots: np.ndarray, frames: np.ndarray, extras: np.ndarray) -> np.ndarray:
+        """float32[B, 8]: the direction logits (unmasked) of B decisions of the slots ``slots``
+        (distinct), frames int8[B, HISTORY, H, W] (the new one last), extras [B, E]."""
+        index = torch.from_numpy(slots)
+        with torch.no_grad():
+            gates = torch.cat([self.gates[index, 1:], self._gates(frames[:, -1])[:, None]], 1)
+            self.gates[index] = gates
+            hidden = cell = torch.zeros(len(slots), self.w_hh.shape[1])
+            for t in range(gates.shape[1]):
+                z = torch.addmm(gates[:, t], hidden, self.w_hh.T)
+                i, f, g, o = z.chunk(4, dim=1)
+                cell = torch.sigmoid(f) * cell + torch.sigmoid(i) * torch.tanh(g)
+                hidden = torch.sigmoid(o) * torch.tanh(cell)
+            head = self.actor.head(torch.cat([hidden, torch.from_numpy(extras)], dim=1))
+        return head.numpy()
+
+    def __call__(self, slots: np.ndarray, frames: np.ndarray, extras: np.ndarray,
+                 mask: np.ndarray) -> np.ndarray:  # fmt: skip
+        """int64[B]: the best allowed direction of B decisions (as :meth:`logits`; mask
+        bool[B, 8])."""
+        logits = self.logits(slots, frames, extras)
+        scores = np.where(mask, logits, -np.inf)
+        choice = scores.argmax(axis=1)
+        top = np.sort(scores, axis=1)[:, -2:]
+        scale = np.maximum(1.0, np.where(mask, np.abs(logits), 0.0).max(axis=1))
+        with np.errstate(invalid="ignore"):
+            near = (mask.sum(axis=1) > 1) & (top[:, 1] - top[:, 0] < MARGIN * scale)
+        for b in np.flatnonzero(near).tolist():
+            self.referred += 1
+            inputs = DecisionInputs(frames[b], extras[b], mask[b])
+            choice[b] = reference_direction(self.actor, inputs)
+        return choice.astype(np.int64)

@@ -46,6 +46,21 @@ def one_hot(actions: torch.Tensor) -> torch.Tensor:
     return F.one_hot(actions.clamp_min(0), N_DIRECTIONS).float() * (actions >= 0).unsqueeze(-1)
 
 
+TIE = 1e-4
+"""Relative gap between a row's two best logits below which the target actors' directions are
+taken from the whole batch's forward pass (:meth:`MADDPG._next_actions`). Two batch sizes' logits
+differ by a few float32 roundings (about 1e-7 of the largest), three orders below this."""
+
+
+def near_tie(logits: torch.Tensor) -> bool:
+    """Whether any row's two best (masked) logits are within :data:`TIE` of each other."""
+    if logits.shape[-1] < 2:
+        return False
+    top = logits.topk(2, dim=-1).values
+    scale = top[:, 0].abs().clamp_min(1.0)
+    return bool(((top[:, 0] - top[:, 1]) < TIE * scale).any())
+
+
 _STATE = ("actors", "critics", "target_actors", "target_critics", "actor_optims", "critic_optims")
 """What a checkpoint holds of the agent."""
 
@@ -91,21 +106,30 @@ class MADDPG:
             noisy = gumbel_softmax(logits, 1.0, generator)
         return int(noisy.argmax(-1).item())
 
+    def explore_batch(self, robot: int, frames: np.ndarray, extras: np.ndarray, mask: np.ndarray,
+                      generator: torch.Generator) -> np.ndarray:  # fmt: skip
+        """:meth:`explore` for B decisions of robot ``robot`` at once (frames int8[B, HISTORY,
+        H, W], extras [B, E], mask bool[B, 8]): int64[B] directions. A batch of one is
+        :meth:`explore` exactly (the same tensors, the same draw of noise)."""
+        with torch.no_grad():
+            logits = masked(
+                self.actors[robot](self._tensor(frames), self._tensor(extras)),
+                self._tensor(mask),
+            )
+            noisy = gumbel_softmax(logits, 1.0, generator)
+        return noisy.argmax(-1).cpu().numpy()
+
+    def _tensor(self, array: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(array).to(self.device)
+
     # ------------------------------------------------------------------------------ learning
 
     def update(self, batch: dict[str, np.ndarray], generator: torch.Generator) -> Losses:
         c = self.config
-        t = {k: torch.from_numpy(v).to(self.device) for k, v in batch.items()}
+        t = {k: self._tensor(v) for k, v in batch.items()}
         actions = one_hot(t["action"])
         now, after = critic_planes(t["frames"]), critic_planes(t["next_frames"])
-        with torch.no_grad():
-            next_actions = actions.clone()
-            for j, target in enumerate(self.target_actors):
-                chosen = masked(target(t["next_frames"][:, j], t["next_extras"][:, j]),
-                                t["next_mask"][:, j]).argmax(-1)  # fmt: skip
-                fresh = F.one_hot(chosen, N_DIRECTIONS).float()
-                decides = t["next_decided"][:, j].unsqueeze(-1)
-                next_actions[:, j] = torch.where(decides, fresh, actions[:, j])
+        next_actions = self._next_actions(t, actions)
         critic_losses, actor_losses = [], []
         for i in range(self.n):
             with torch.no_grad():
@@ -115,19 +139,9 @@ class MADDPG:
             critic_loss = F.mse_loss(q, y)
             self._step(self.critic_optims[i], self.critics[i], critic_loss)
             critic_losses.append(critic_loss.item())
-
-            decided = t["decided"][:, i]
-            if decided.sum() < 2:
-                continue
-            logits = self.actors[i](t["frames"][decided, i], t["extras"][decided, i])
-            sample = gumbel_softmax(masked(logits, t["mask"][decided, i]),
-                                    c.gumbel_temperature, generator)  # fmt: skip
-            joint = actions[decided].clone()
-            joint[:, i] = sample
-            value = self.critics[i](now[decided], t["extras"][decided], joint)
-            actor_loss = -value.mean() + c.logit_penalty * (logits**2).mean()
-            self._step(self.actor_optims[i], self.actors[i], actor_loss)
-            actor_losses.append(actor_loss.item())
+            actor_loss = self._improve_actor(i, t, now, actions, generator)
+            if actor_loss is not None:
+                actor_losses.append(actor_loss)
         nets: list[nn.Module] = [*self.actors, *self.critics]
         shadows: list[nn.Module] = [*self.target_actors, *self.target_critics]
         for net, shadow in zip(nets, shadows, strict=True):
@@ -136,6 +150,54 @@ class MADDPG:
             float(np.mean(actor_losses)) if actor_losses else float("nan"),
             float(np.mean(critic_losses)),
         )
+
+    def _next_actions(self, t: dict[str, torch.Tensor], actions: torch.Tensor) -> torch.Tensor:
+        """Every robot's direction at the next event: its target actor's best allowed one where
+        it decides there, else the one it holds. The target actor plays only the rows where its
+        robot decides (its best direction elsewhere is never used); a row whose two best
+        logits are within :data:`TIE` of each other is decided by the whole batch's forward
+        pass instead, as it always was (another batch size may round otherwise), so the
+        directions are the whole batch's."""
+        next_actions = actions.clone()
+        with torch.no_grad():
+            for j, target in enumerate(self.target_actors):
+                rows = t["next_decided"][:, j].nonzero()[:, 0]
+                if len(rows) == 0:
+                    continue
+                frames, extras, mask = (t[k][:, j] for k in ("next_frames", "next_extras",
+                                                             "next_mask"))  # fmt: skip
+                logits = masked(target(frames[rows], extras[rows]), mask[rows])
+                if near_tie(logits):
+                    logits = masked(target(frames, extras), mask)[rows]
+                next_actions[rows, j] = F.one_hot(logits.argmax(-1), N_DIRECTIONS).float()
+        return next_actions
+
+    def _improve_actor(
+        self, i: int, t: dict[str, torch.Tensor], now: torch.Tensor, actions: torch.Tensor,
+        generator: torch.Generator,
+    ) -> float | None:  # fmt: skip
+        """One step of actor ``i`` on the events where robot ``i`` decided (None with fewer than
+        two). The critic's weights take no gradient here: only the actor's are stepped, and the
+        critic's gradients were cleared before its next step anyway, so the actor's step is what
+        it was, bit for bit, without the critic's backward pass through its weights."""
+        c = self.config
+        decided = t["decided"][:, i]
+        if decided.sum() < 2:
+            return None
+        logits = self.actors[i](t["frames"][decided, i], t["extras"][decided, i])
+        sample = gumbel_softmax(masked(logits, t["mask"][decided, i]),
+                                c.gumbel_temperature, generator)  # fmt: skip
+        joint = actions[decided].clone()
+        joint[:, i] = sample
+        critic = self.critics[i]
+        critic.requires_grad_(False)
+        try:
+            value = critic(now[decided], t["extras"][decided], joint)
+            actor_loss = -value.mean() + c.logit_penalty * (logits**2).mean()
+            self._step(self.actor_optims[i], self.actors[i], actor_loss)
+        finally:
+            critic.requires_grad_(True)
+        return actor_loss.item()
 
     def _step(self, optim: torch.optim.Optimizer, net: nn.Module, loss: torch.Tensor) -> None:
         optim.zero_grad()

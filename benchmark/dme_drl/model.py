@@ -34,13 +34,25 @@ pooling changes nothing on them, and larger maps need no larger network."""
 CONV_FEATURES = 32 * POOLED[0] * POOLED[1]
 
 
+class Pool(nn.AdaptiveAvgPool2d):
+    """The average pooling to :data:`POOLED`, skipped where the features have that size already
+    (20x20 maps): there each output cell averages one input cell, so the pooling is the identity
+    bit for bit, and skipping it saves its forward and backward passes (a tenth of an update's
+    time on a CPU). No weights: the networks' state dicts are unchanged."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if tuple(x.shape[-2:]) == POOLED:
+            return x
+        return super().forward(x)
+
+
 def conv_stack(in_planes: int) -> nn.Sequential:
     return nn.Sequential(
         nn.Conv2d(in_planes, 16, 4, stride=2),
         nn.ReLU(),
         nn.Conv2d(16, 32, 3, stride=2),
         nn.ReLU(),
-        nn.AdaptiveAvgPool2d(POOLED),
+        Pool(POOLED),
         nn.Flatten(),
     )
 

@@ -1,100 +1,57 @@
-"""DME-DRL's training loop on the PettingZoo environment, with checkpoints and resume.
+"""DME-DRL's training loop on the batched environment, with checkpoints and resume.
 
 Every random number comes from the run's seed: the networks' initial weights, the episodes
-drawn (map, condition, start corner and a fresh failure schedule, via ``ExplorationEnv.reset``),
-the exploration noise and the replay samples. With the same seed, configuration, PyTorch version
-and thread count, a CPU run gives the same weights byte for byte, resumed or not.
+drawn (map, condition, start corner and a fresh failure schedule: episode ``e`` as
+``ExplorationEnv.reset(seed=episode_seed(e))`` draws it), the exploration noise and the replay
+samples. With the same seed, configuration (``envs``, the episodes played at once, included),
+PyTorch version, thread count and CPU code path, a CPU run gives the same weights byte for byte,
+resumed or not. The experience comes from ``envs`` episodes at once (``benchmark.dme_drl.collect``),
+the learning is MADDPG's (``benchmark.dme_drl.maddpg``): an update every ``update_every``
+transitions once ``warmup_episodes`` episodes have been played.
 
 The output folder holds ``log.csv`` (one row per episode), ``checkpoint/`` (the latest state:
 networks, optimisers, replay buffer, generators, written atomically), ``weights.pt`` (the
 actors, what a submission ships) and, if asked, a TensorBoard log. With ``select`` in the
 configuration, also ``snapshots/`` (every checkpoint's actors), ``selection.csv`` (each played
 on the validation episodes) and ``weights-last.pt``; ``weights.pt`` is then the best snapshot
-(``benchmark.dme_drl.selection``).
+(``benchmark.dme_drl.selection``, played on the batched environment by
+``benchmark.dme_drl.validation``).
 """
 
 from __future__ import annotations
 
 import csv
 import os
+import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from benchmark.api.policy import Action
-from benchmark.dme_drl import selection
+from benchmark.dme_drl import selection, validation
+from benchmark.dme_drl.collect import LOG_FIELDS, Collector, EpisodeLog
 from benchmark.dme_drl.config import TrainingConfig
-from benchmark.dme_drl.controller import Chooser, DMEController, n_extras
-from benchmark.dme_drl.features import HISTORY, DecisionInputs
-from benchmark.dme_drl.maddpg import MADDPG
+from benchmark.dme_drl.controller import n_extras
+from benchmark.dme_drl.maddpg import MADDPG, Losses
 from benchmark.dme_drl.replay import ReplayBuffer
-from benchmark.dme_drl.sectors import N_DIRECTIONS
-from benchmark.dme_drl.weights import WEIGHTS_NAME, save_weights
-from benchmark.envs.exploration import ExplorationEnv
+from benchmark.dme_drl.weights import WEIGHTS_NAME, load_weights, save_weights
 from benchmark.learning import checkpoints
 
+__all__ = ["LOG_FIELDS", "LOG_NAME", "WEIGHTS_NAME", "EpisodeLog", "Trainer", "TrainingError",
+           "check_device", "describe_times", "train"]  # fmt: skip
+
 LOG_NAME = "log.csv"
-LOG_FIELDS = ("episode", "map", "condition", "start", "steps", "completed", "coverage",
-              "team_reward", "distance", "decisions", "transitions", "updates",
-              "actor_loss", "critic_loss")  # fmt: skip
+TIMES_NAME = "times.json"
 
 
 class TrainingError(Exception):
     """A training run that cannot start or resume; the message says why."""
 
 
-@dataclass(frozen=True)
-class EpisodeLog:
-    row: dict[str, Any]
-    """The episode's row of ``log.csv``, by ``LOG_FIELDS``."""
-
-
 Progress = Callable[[int, int, EpisodeLog], None]
 """Called after each episode with (episodes done, episodes in all, that episode's log)."""
-
-
-@dataclass
-class _Tally:
-    """What one episode adds up as it is played, for its log row and the run's counters."""
-
-    team_reward: float = 0.0
-    distance: float = 0.0
-    decisions: int = 0
-    transitions: int = 0
-    updates: int = 0
-    actor_losses: list[float] = field(default_factory=list)
-    critic_losses: list[float] = field(default_factory=list)
-
-
-class _Team:
-    """The controllers of one episode and the latest decision inputs of each robot."""
-
-    def __init__(self, n: int, shape: tuple[int, int], config: TrainingConfig,
-                 choose: Callable[[int, DecisionInputs], int]) -> None:  # fmt: skip
-        self.controllers = [
-            DMEController(shape, _for_robot(choose, r), config.distance_inputs) for r in range(n)
-        ]
-        extras = n_extras(n, config.distance_inputs)
-        blank = DecisionInputs(
-            np.full((HISTORY, *shape), -1, dtype=np.int8),
-            np.zeros(extras, dtype=np.float32),
-            np.zeros(N_DIRECTIONS, dtype=bool),
-        )
-        self.inputs = [blank] * n
-
-    def directions(self) -> np.ndarray:
-        return np.array([-1 if c.direction is None else c.direction for c in self.controllers])
-
-    def joint(self) -> dict[str, np.ndarray]:
-        return {
-            "frames": np.stack([i.frames for i in self.inputs]),
-            "extras": np.stack([i.extras for i in self.inputs]),
-            "mask": np.stack([i.mask for i in self.inputs]),
-        }
 
 
 class Trainer:
@@ -102,23 +59,28 @@ class Trainer:
                  tensorboard: bool = False) -> None:  # fmt: skip
         self.config, self.out, self.seed, self.device = config, out, seed, device
         torch.set_num_threads(config.threads)
-        self.env = ExplorationEnv(config.dataset, config.split, config.conditions,
-                                  config.w_new, config.w_dist, reward="thesis")  # fmt: skip
-        self.n = len(self.env.possible_agents)
-        self.shape = self.env.shape
-        self.n_extras = n_extras(self.n, config.distance_inputs)
         root = np.random.SeedSequence(seed)
         init, noise, replay, episodes = root.spawn(4)
         self.torch_init = _torch_generator(init)
         self.noise = _torch_generator(noise)
         self.replay_rng = np.random.default_rng(replay)
         self.episode_seeds = episodes
+        self.collector = Collector(config, _dataset(config), self.explore, self.store,
+                                   self.episode_seed)  # fmt: skip
+        self.env = self.collector.env
+        self.n, self.shape = self.env.n_robots, self.env.shape
+        self.n_extras = n_extras(self.n, config.distance_inputs)
         self.agent = MADDPG(config, self.n, self.n_extras, self.torch_init, device)
         self.buffer = ReplayBuffer(config.replay_capacity, self.n, self.shape, self.n_extras)
         self.episode = 0
         self.transitions = 0
         self.updates = 0
         self.writer = _tensorboard(out) if tensorboard else None
+        self.seconds = {"collect": 0.0, "update": 0.0, "selection": 0.0}
+        """CPU seconds of this process by part, since this start (``times.json``); collecting
+        includes the updates made while collecting."""
+        self.times: dict[str, Any] = {}
+        """This start's entry of ``times.json``, once :func:`train` has run it."""
         # Checked before the first episode: a run that cannot select says so at once.
         self.selection_keys = selection.selection_keys(self.env.ds) if config.select else []
 
@@ -130,111 +92,34 @@ class Trainer:
         child = np.random.SeedSequence(parent.entropy, spawn_key=(*parent.spawn_key, episode))
         return int(child.generate_state(1, np.uint64)[0] >> 1)
 
-    def play_episode(self) -> EpisodeLog:
-        env = self.env
-        env.reset(seed=self.episode_seed(self.episode))
-        team = _Team(self.n, self.shape, self.config,
-                     lambda r, inputs: self.agent.explore(r, inputs, self.noise))  # fmt: skip
-        tally = _Tally()
-        learning = self.episode >= self.config.warmup_episodes
-        pending: dict[str, Any] | None = None
-        terminated = truncated = False
-        while env.agents:
-            actions, decided = self._act(team)
-            if decided.any():
-                pending = self._on_decisions(team, decided, pending, tally, learning)
-            _, rewards, terms, truncs, _ = env.step(actions)
-            step_rewards = np.array([rewards[a] for a in env.possible_agents], dtype=np.float32)
-            tally.team_reward += float(step_rewards.sum())
-            tally.distance += float(env.last_distance.sum())
-            if pending is not None:
-                pending["reward"] += step_rewards
-            terminated = any(terms.values())
-            truncated = any(truncs.values())
-        if pending is not None:
-            if terminated:
-                self._store(pending, team.joint(), np.zeros(self.n, dtype=bool), done=True)
-            else:  # out of time: bootstrap from what each robot would decide now
-                self._store(pending, *self._peek(team), done=False)
-            tally.transitions += 1
-        self.transitions += tally.transitions
-        self.updates += tally.updates
-        row = self._log_row(tally, completed=terminated and not truncated)
-        self.episode += 1
-        return EpisodeLog(row)
+    def explore(self, robot: int, frames: np.ndarray, extras: np.ndarray,
+                mask: np.ndarray) -> np.ndarray:  # fmt: skip
+        """Robot ``robot``'s directions for B decisions, sampled from its actor."""
+        return self.agent.explore_batch(robot, frames, extras, mask, self.noise)
 
-    def _act(self, team: _Team) -> tuple[dict[str, Action], np.ndarray]:
-        """Every robot's action this step, and which robots decided anew (their inputs kept)."""
-        actions = {}
-        decided = np.zeros(self.n, dtype=bool)
-        for r, controller in enumerate(team.controllers):
-            actions[self.env.possible_agents[r]] = controller.act(self.env.observe_robot(r))
-            if controller.last_inputs is not None:
-                decided[r] = True
-                team.inputs[r] = controller.last_inputs
-        return actions, decided
-
-    def _on_decisions(self, team: _Team, decided: np.ndarray, pending: dict[str, Any] | None,
-                      tally: _Tally, learning: bool) -> dict[str, Any]:  # fmt: skip
-        """Store the transition these decisions end, learn when an update is due, and return the
-        transition they begin (its reward summed over the steps until the next decision)."""
+    def store(self, transition: dict[str, Any], may_learn: bool) -> Losses | None:
+        """One transition into the buffer; an update every ``update_every`` transitions (of the
+        whole run) where it may learn, once the buffer holds a batch."""
         c = self.config
-        tally.decisions += int(decided.sum())
-        joint = team.joint()
-        if pending is not None:
-            self._store(pending, joint, decided, done=False)
-            tally.transitions += 1
-            due = (self.transitions + tally.transitions) % c.update_every == 0
-            if learning and due and self.buffer.size >= c.batch_size:
-                losses = self.agent.update(
-                    self.buffer.sample(c.batch_size, self.replay_rng), self.noise
-                )
-                tally.updates += 1
-                tally.critic_losses.append(losses.critic)
-                if not np.isnan(losses.actor):
-                    tally.actor_losses.append(losses.actor)
-        return {**joint, "action": team.directions(), "decided": decided,
-                "reward": np.zeros(self.n, dtype=np.float32)}  # fmt: skip
+        self.buffer.add(**transition)
+        self.transitions += 1
+        due = self.transitions % c.update_every == 0
+        if not (may_learn and due and self.buffer.size >= c.batch_size):
+            return None
+        start = time.process_time()
+        losses = self.agent.update(self.buffer.sample(c.batch_size, self.replay_rng), self.noise)
+        self.seconds["update"] += time.process_time() - start
+        self.updates += 1
+        return losses
 
-    def _log_row(self, tally: _Tally, completed: bool) -> dict[str, Any]:
-        """The episode's row of ``log.csv``, once it has ended."""
-        world = self.env._require_world()
-        spec_key = self.env.key
-        assert spec_key is not None
-        return {
-            "episode": self.episode,
-            "map": spec_key.map_index,
-            "condition": self.env.ds.conditions[spec_key.condition].name,
-            "start": self.env.ds.manifest.start_corners[spec_key.start],
-            "steps": world.step,
-            "completed": int(completed),
-            "coverage": round(world.coverage, 6),
-            "team_reward": round(tally.team_reward, 6),
-            "distance": round(tally.distance, 6),
-            "decisions": tally.decisions,
-            "transitions": tally.transitions,
-            "updates": tally.updates,
-            "actor_loss": _mean(tally.actor_losses),
-            "critic_loss": _mean(tally.critic_losses),
-        }
-
-    def _peek(self, team: _Team) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        decided = np.zeros(self.n, dtype=bool)
-        for r, controller in enumerate(team.controllers):
-            inputs = controller.peek(self.env.observe_robot(r))
-            if inputs is not None:
-                team.inputs[r] = inputs
-                decided[r] = True
-        return team.joint(), decided
-
-    def _store(self, pending: dict[str, Any], joint: dict[str, np.ndarray],
-               next_decided: np.ndarray, done: bool) -> None:  # fmt: skip
-        self.buffer.add(
-            frames=pending["frames"], extras=pending["extras"], mask=pending["mask"],
-            action=pending["action"], decided=pending["decided"], reward=pending["reward"],
-            next_frames=joint["frames"], next_extras=joint["extras"], next_mask=joint["mask"],
-            next_decided=next_decided, done=done,
-        )  # fmt: skip
+    def block_end(self, episodes: int) -> int:
+        """Where the block of episodes starting at ``self.episode`` ends: the next checkpoint,
+        the end of the warm-up, or the run's end, whichever is first."""
+        c = self.config
+        ends = [(self.episode // c.checkpoint_every + 1) * c.checkpoint_every, episodes]
+        if self.episode < c.warmup_episodes:
+            ends.append(c.warmup_episodes)
+        return min(ends)
 
     # ------------------------------------------------------------------------------ running
 
@@ -246,18 +131,26 @@ class Trainer:
             writer = csv.DictWriter(f, LOG_FIELDS, lineterminator="\n")
             if new_log:
                 writer.writeheader()
-            while self.episode < episodes:
-                log = self.play_episode()
+
+            def logged(log: EpisodeLog) -> None:
                 writer.writerow(log.row)
+                self.episode += 1
                 self._tensorboard(log)
-                if self.episode % self.config.checkpoint_every == 0 or self.episode == episodes:
+                if progress is not None:
+                    progress(self.episode, episodes, log)
+
+            while self.episode < episodes:
+                end = self.block_end(episodes)
+                start = time.process_time()
+                self.collector.play(self.episode, end, self.episode >= self.config.warmup_episodes,
+                                    logged)  # fmt: skip
+                self.seconds["collect"] += time.process_time() - start
+                if end % self.config.checkpoint_every == 0 or end == episodes:
                     f.flush()
                     os.fsync(f.fileno())
                     if self.config.select:
                         self.keep_snapshot()
                     self.save_checkpoint()
-                if progress is not None:
-                    progress(self.episode, episodes, log)
         if self.config.select:
             self.ship_best()
         else:
@@ -266,8 +159,17 @@ class Trainer:
             self.writer.close()
 
     def keep_snapshot(self) -> None:
-        """Keep this checkpoint's actors and log how they play the validation episodes."""
-        selection.keep(self.out, self.episode, self.save_actors, self.env.ds, self.selection_keys)
+        """Keep this checkpoint's actors and log how they play the validation episodes, read
+        back from the snapshot file as they would ship (fresh actors in evaluation mode)."""
+        start = time.process_time()
+        path = selection.snapshot_path(self.out, self.episode)
+        path.parent.mkdir(exist_ok=True)
+        self.save_actors(path)
+        meta, actors = load_weights(path)
+        row = validation.evaluate(actors, bool(meta["distance_inputs"]), self.env.ds,
+                                  self.selection_keys, self.episode)  # fmt: skip
+        selection.append(self.out / selection.SELECTION_NAME, row)
+        self.seconds["selection"] += time.process_time() - start
 
     def ship_best(self) -> None:
         selection.ship(self.out, self.save_actors)
@@ -286,7 +188,8 @@ class Trainer:
     # ------------------------------------------------------------------------------ checkpoints
 
     def save_checkpoint(self) -> None:
-        """Everything a resume needs (``benchmark.checkpoints``: replaced whole, atomically)."""
+        """Everything a resume needs (``benchmark.learning.checkpoints``: replaced whole,
+        atomically). No episode is in flight at a checkpoint (the blocks end there)."""
         tmp = checkpoints.fresh_folder(self.out)
         torch.save(
             {"agent": self.agent.state_dict(), "init": self.torch_init.get_state(),
@@ -305,7 +208,7 @@ class Trainer:
         mine = self.config.model_dump(mode="json")
         folder, meta = checkpoints.read(self.out, self.seed, lambda c: c == mine, TrainingError)
         try:
-            state = torch.load(folder / "state.pt", weights_only=True)
+            state = torch.load(folder / "state.pt", weights_only=True, map_location=self.device)
             self.agent.load_state_dict(state["agent"])
             self.torch_init.set_state(state["init"])
             self.noise.set_state(state["noise"])
@@ -319,37 +222,93 @@ class Trainer:
         selection.keep_until(self.out / selection.SELECTION_NAME, self.episode)
 
 
+def check_device(device: str) -> torch.device:
+    """``device`` as a PyTorch device this machine has (cpu, cuda, cuda:N, mps); else a
+    :class:`TrainingError` saying why."""
+    try:
+        parsed = torch.device(device)
+    except (RuntimeError, TypeError, ValueError):
+        raise TrainingError(
+            f"device {device!r} is not a PyTorch device (cpu, cuda, cuda:N or mps)"
+        ) from None
+    if parsed.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if count == 0:
+            raise TrainingError(f"device {device!r}, but PyTorch {torch.__version__} sees no "
+                                "CUDA device here")  # fmt: skip
+        if parsed.index is not None and parsed.index >= count:
+            raise TrainingError(f"device {device!r}, but PyTorch sees {count} CUDA device(s)")
+    elif parsed.type == "mps":
+        if not torch.backends.mps.is_available():
+            raise TrainingError(f"device {device!r}, but PyTorch sees no MPS device here")
+    elif parsed.type != "cpu":
+        raise TrainingError(f"device {device!r}: training runs on cpu, cuda or mps")
+    return parsed
+
+
 def train(config: TrainingConfig, out: Path, seed: int, episodes: int | None = None,
           resume: bool = False, device: str = "cpu", tensorboard: bool = False,
           progress: Progress | None = None) -> Trainer:  # fmt: skip
     """Train (or resume) into ``out``; refuses to overwrite a run without ``resume``."""
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise TrainingError("--device cuda, but PyTorch sees no CUDA device here")
+    check_device(device)
     if not resume and (out / LOG_NAME).exists():
         raise TrainingError(f"{out} holds a training run: pass --resume, or another --out")
     out.mkdir(parents=True, exist_ok=True)
-    if device == "cpu":
+    if torch.device(device).type == "cpu":
         torch.use_deterministic_algorithms(True)
+    wall, cpu = time.perf_counter(), time.process_time()
     trainer = Trainer(config, out, seed, device, tensorboard)
     if resume and (out / LOG_NAME).exists():
         trainer.load_checkpoint()
     checkpoints.record_machine(out, trainer.episode, config.threads)
+    first = trainer.episode
     trainer.run(episodes or config.episodes, progress)
+    trainer.times = _record_times(out, first, trainer, time.perf_counter() - wall,
+                                  time.process_time() - cpu)  # fmt: skip
     return trainer
 
 
-def _for_robot(choose: Callable[[int, DecisionInputs], int], robot: int) -> Chooser:
-    return lambda inputs: choose(robot, inputs)
+def _record_times(out: Path, first: int, trainer: Trainer, wall: float,
+                  cpu: float) -> dict[str, Any]:  # fmt: skip
+    """Append this start's wall and CPU seconds, by part, to the run's ``times.json``."""
+    import json
+
+    path = out / TIMES_NAME
+    sessions = json.loads(path.read_text()) if path.is_file() else []
+    session = {
+        "from_episode": first, "to_episode": trainer.episode, "envs": trainer.config.envs,
+        "device": trainer.device, "wall_s": round(wall, 1), "cpu_s": round(cpu, 1),
+        "cpu_s_by_part": {k: round(v, 1) for k, v in trainer.seconds.items()},
+        "updates": trainer.updates, "load_average": [round(x, 2) for x in os.getloadavg()],
+    }  # fmt: skip
+    sessions.append(session)
+    path.write_text(json.dumps(sessions, indent=1) + "\n")
+    return session
+
+
+def describe_times(times: dict[str, Any]) -> str:
+    """One line of a start's ``times.json`` entry, for the command to print."""
+    parts = times["cpu_s_by_part"]
+    collect = parts["collect"] - parts["update"]
+    load = ", ".join(f"{x:.1f}" for x in times["load_average"])
+    return (
+        f"episodes {times['from_episode']} to {times['to_episode']} on {times['envs']} slots "
+        f"({times['device']}): {times['wall_s']:.0f} s wall, {times['cpu_s']:.0f} s CPU "
+        f"(collecting {collect:.0f}, {times['updates']} updates {parts['update']:.0f}, "
+        f"selection {parts['selection']:.0f}); load average {load}"
+    )
+
+
+def _dataset(config: TrainingConfig) -> Any:
+    from benchmark.dataset import load_dataset
+
+    return load_dataset(config.dataset)
 
 
 def _torch_generator(seq: np.random.SeedSequence) -> torch.Generator:
     g = torch.Generator()
     g.manual_seed(int(seq.generate_state(1, np.uint64)[0] >> 1))
     return g
-
-
-def _mean(values: list[float]) -> float | str:
-    return round(float(np.mean(values)), 6) if values else ""
 
 
 def _keep_rows(path: Path, episodes: int) -> None:
