@@ -45,14 +45,32 @@ def test_every_baseline_meant_for_floorplan_has_a_full_floorplan_record() -> Non
     assert meant <= recorded, f"no floorplan-v1 test record for {meant - recorded}"
 
 
-@pytest.mark.parametrize("record", RECORDS, ids=[str(p.relative_to(PACKAGE_ROOT)) for p in RECORDS])
+LONG_EPISODES = ("large-v1",)
+"""Tracks whose episodes run to thousands of steps on 100x100 and 200x200 maps (a learned
+method's one episode there is minutes of CPU): their records replay one sampled episode, in the
+slow suite."""
+
+
+def _replays(record: Path) -> int:
+    return 1 if record.name.split("-test")[0] in LONG_EPISODES else 4
+
+
+def _params() -> list:  # type: ignore[type-arg]
+    marks = {1: [pytest.mark.slow], 4: []}
+    return [pytest.param(r, id=str(r.relative_to(PACKAGE_ROOT)), marks=marks[_replays(r)])
+            for r in RECORDS]  # fmt: skip
+
+
+@pytest.mark.parametrize("record", _params())
 def test_committed_record_verifies(record: Path) -> None:
     # A contributed method's code is replayed in the sandbox, here as in the pull-request check:
     # this suite also runs on the merge of a pull request. Bundled baselines run as recorded.
     bundled = read_provenance(record).submission.folder.startswith("baselines/")
-    verdict = verify_run(record, sample=4, nonce=bytes(16), isolated=None if bundled else True)
+    replays = _replays(record)
+    verdict = verify_run(record, sample=replays, nonce=bytes(16),
+                         isolated=None if bundled else True)  # fmt: skip
     assert verdict.ok, "\n".join(verdict.problems)
-    assert verdict.checked == 4
+    assert verdict.checked == replays
 
 
 @pytest.mark.slow
