@@ -53,8 +53,10 @@ def _meta(hidden: int = 32, recurrent: bool = False) -> dict:
 def test_the_benchmark_plays_the_actor_as_the_validation_does(
     recurrent: bool, test_policy: str
 ) -> None:
-    actor = _actor(4, recurrent)
-    keys = selection_keys(USAR)[::37][:4]
+    # The shipped actor finishes episodes in about 100 steps (an untrained one plays T_max);
+    # the recurrent case has no shipped weights and plays two episodes.
+    actor = _actor(4, recurrent) if recurrent else load_weights(FOLDER / "usar-v2/weights.pt")[1]
+    keys = selection_keys(USAR)[::37][: 2 if recurrent else 4]
     config = MappoConfig(hidden=32, recurrent=recurrent, test_policy=test_policy)
     batched = validate(actor, config, keys)
     factory = sampling_factory if test_policy == "sample" else greedy_factory
@@ -65,9 +67,9 @@ def test_the_benchmark_plays_the_actor_as_the_validation_does(
         m = episode_metrics(result.trajectory, USAR.rules)
         played.append((float(m.steps if m.completed else USAR.rules.t_max), m.distance,
                        m.completed))  # fmt: skip
-    assert batched.episodes == len(keys) == 4
+    assert batched.episodes == len(keys)
     assert list(batched.each) == played
-    assert len({d for _, d, _ in played}) == 4  # the episodes differ, so equality says something
+    assert len({d for _, d, _ in played}) == len(keys)  # distinct episodes: equality says much
 
 
 def test_greedy_takes_the_most_likely_open_direction_and_sampling_stays_open() -> None:
