@@ -18,7 +18,8 @@ MAPPO = PACKAGE_ROOT / "baselines" / "mappo"
 
 
 def _output(result) -> str:  # type: ignore[no-untyped-def]
-    return " ".join(result.output.split())  # as written, whatever width the console wraps at
+    # As written, whatever width the console wraps its error box at.
+    return " ".join(result.output.replace("│", " ").split())
 
 
 def test_the_dispatch_reads_the_algorithm_field(tmp_path: Path) -> None:
@@ -39,7 +40,7 @@ def test_a_bad_mappo_config_names_file_and_field(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(("device", "says"), [("cuda:7", "sees no CUDA device"),
-                                              ("tpu", "must be cpu or cuda")])  # fmt: skip
+                                              ("tpu", "is not a PyTorch device")])  # fmt: skip
 def test_a_device_this_machine_lacks_is_refused_by_name(
     tmp_path: Path, device: str, says: str
 ) -> None:
@@ -51,7 +52,8 @@ def test_a_device_this_machine_lacks_is_refused_by_name(
     result = CliRunner().invoke(app, ["train", str(MAPPO), "--dataset", "usar-v2", "--device",
                                       device, "--out", str(tmp_path / "run")])  # fmt: skip
     assert result.exit_code == 2
-    assert repr(device) in _output(result) and says in _output(result)
+    assert "--device" in _output(result) and repr(device) in _output(result)
+    assert says in _output(result)
     assert not (tmp_path / "run" / "log.csv").exists()
 
 
