@@ -92,9 +92,13 @@ class MADDPG:
             self.critics.append(critic.to(self.device))
         self.target_actors = [copy.deepcopy(a) for a in self.actors]
         self.target_critics = [copy.deepcopy(c) for c in self.critics]
-        self.actor_optims = [torch.optim.Adam(a.parameters(), config.actor_lr) for a in self.actors]
+        # foreach: one call per step for all of a network's tensors (PyTorch's default on a
+        # GPU; on the CPU the same arithmetic, tensor by tensor, without the per-tensor calls).
+        self.actor_optims = [
+            torch.optim.Adam(a.parameters(), config.actor_lr, foreach=True) for a in self.actors
+        ]
         self.critic_optims = [
-            torch.optim.Adam(c.parameters(), config.critic_lr) for c in self.critics
+            torch.optim.Adam(c.parameters(), config.critic_lr, foreach=True) for c in self.critics
         ]
 
     # ------------------------------------------------------------------------------ acting
