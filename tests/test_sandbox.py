@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import socket
+import time
 import uuid
 from pathlib import Path
 
@@ -163,14 +164,24 @@ def test_nothing_it_starts_outlives_the_episode(tmp_path: Path) -> None:
         """,
     )
     assert sandboxed(folder) == [None]
-    on_host = []
+    # The kill is sent before the run returns; on a loaded machine (load 5 and more) the killed
+    # process was once still listed at the first look, so it is given 2 s to be gone.
+    deadline = time.monotonic() + 2.0
+    while (on_host := _carrying(token)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert on_host == []
+
+
+def _carrying(token: str) -> list[str]:
+    """The host's processes whose command line holds ``token``."""
+    found = []
     for pid in filter(str.isdigit, os.listdir("/proc")):
         try:
             if token in Path(f"/proc/{pid}/cmdline").read_text(errors="replace"):
-                on_host.append(pid)
+                found.append(pid)
         except OSError:
             continue
-    assert on_host == []
+    return found
 
 
 def test_a_fork_bomb_is_stopped(tmp_path: Path) -> None:
