@@ -37,7 +37,7 @@ from benchmark.dme_drl.controller import n_extras
 from benchmark.dme_drl.maddpg import MADDPG, Losses
 from benchmark.dme_drl.replay import ReplayBuffer
 from benchmark.dme_drl.weights import WEIGHTS_NAME, load_weights, save_weights
-from benchmark.learning import checkpoints
+from benchmark.learning import checkpoints, devices
 
 __all__ = ["LOG_FIELDS", "LOG_NAME", "WEIGHTS_NAME", "EpisodeLog", "Trainer", "TrainingError",
            "check_device", "describe_times", "train"]  # fmt: skip
@@ -223,27 +223,9 @@ class Trainer:
 
 
 def check_device(device: str) -> torch.device:
-    """``device`` as a PyTorch device this machine has (cpu, cuda, cuda:N, mps); else a
-    :class:`TrainingError` saying why."""
-    try:
-        parsed = torch.device(device)
-    except (RuntimeError, TypeError, ValueError):
-        raise TrainingError(
-            f"device {device!r} is not a PyTorch device (cpu, cuda, cuda:N or mps)"
-        ) from None
-    if parsed.type == "cuda":
-        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
-        if count == 0:
-            raise TrainingError(f"device {device!r}, but PyTorch {torch.__version__} sees no "
-                                "CUDA device here")  # fmt: skip
-        if parsed.index is not None and parsed.index >= count:
-            raise TrainingError(f"device {device!r}, but PyTorch sees {count} CUDA device(s)")
-    elif parsed.type == "mps":
-        if not torch.backends.mps.is_available():
-            raise TrainingError(f"device {device!r}, but PyTorch sees no MPS device here")
-    elif parsed.type != "cpu":
-        raise TrainingError(f"device {device!r}: training runs on cpu, cuda or mps")
-    return parsed
+    """``device`` as a PyTorch device this machine has, else a :class:`TrainingError` saying
+    why (:func:`benchmark.learning.devices.check_device`, every trainer's check)."""
+    return devices.check_device(device, TrainingError)
 
 
 def train(config: TrainingConfig, out: Path, seed: int, episodes: int | None = None,
