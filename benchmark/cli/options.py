@@ -57,31 +57,14 @@ def run_labels(runs: list[Path], labels: list[str] | None, figure: Path | None) 
 
 def torch_device(value: str) -> str:
     """A PyTorch device string this machine can train on (``cpu``, ``cuda``, ``cuda:N``,
-    ``mps``); else a usage error saying why. PyTorch is imported only when the option is
-    given another device than the CPU."""
+    ``mps``); else a usage error saying why (:func:`benchmark.learning.devices.check_device`,
+    what the trainers check). PyTorch is imported only when the option is given another device
+    than the CPU."""
     if value == "cpu":
         return value
-    import torch
+    from benchmark.learning.devices import check_device
 
-    try:
-        device = torch.device(value)
-    except (RuntimeError, TypeError, ValueError):
-        raise typer.BadParameter(
-            f"{value!r} is not a PyTorch device (cpu, cuda, cuda:N or mps)"
-        ) from None
-    if device.type == "cuda":
-        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
-        if count == 0:
-            raise typer.BadParameter(
-                f"{value!r}: PyTorch {torch.__version__} sees no CUDA device on this machine"
-            )
-        if device.index is not None and device.index >= count:
-            raise typer.BadParameter(f"{value!r}: PyTorch sees {count} CUDA device(s) here")
-    elif device.type == "mps":
-        if not torch.backends.mps.is_available():
-            raise typer.BadParameter(f"{value!r}: PyTorch sees no MPS device on this machine")
-    elif device.type != "cpu":
-        raise typer.BadParameter(f"{value!r}: training runs on cpu, cuda or mps")
+    check_device(value, typer.BadParameter)
     return value
 
 
