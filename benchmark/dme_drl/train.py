@@ -208,7 +208,9 @@ class Trainer:
         mine = self.config.model_dump(mode="json")
         folder, meta = checkpoints.read(self.out, self.seed, lambda c: c == mine, TrainingError)
         try:
-            state = torch.load(folder / "state.pt", weights_only=True, map_location=self.device)
+            # Read onto the CPU, where the generators' states live; the networks' and optimisers'
+            # load_state_dict copy theirs onto the device they train on, whichever saved them.
+            state = torch.load(folder / "state.pt", weights_only=True, map_location="cpu")
             self.agent.load_state_dict(state["agent"])
             self.torch_init.set_state(state["init"])
             self.noise.set_state(state["noise"])
