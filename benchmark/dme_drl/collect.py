@@ -127,6 +127,8 @@ class Collector:
 
     def _step(self, obs: dict[str, np.ndarray], learning: bool,
               logged: Callable[[EpisodeLog], None]) -> dict[str, np.ndarray]:  # fmt: skip
+        """One step of every slot from its observations ``obs``: decisions, their transitions
+        (and updates), the step, rewards summed, ended episodes closed; the next observations."""
         env, team = self.env, self.team
         active = env.active.copy()
         best = env.slots.best
