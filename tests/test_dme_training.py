@@ -25,7 +25,15 @@ from benchmark.dme_drl.config import (
     load_config,
     with_settings,
 )
-from benchmark.dme_drl.train import LOG_NAME, WEIGHTS_NAME, Trainer, TrainingError, train
+from benchmark.dme_drl.train import (
+    LOG_NAME,
+    TIMES_NAME,
+    WEIGHTS_NAME,
+    Trainer,
+    TrainingError,
+    describe_times,
+    train,
+)
 from benchmark.dme_drl.weights import WeightsError, load_weights
 from benchmark.envs.exploration import ExplorationEnv
 from benchmark.harness.submission import load_submission, read_manifest
@@ -119,6 +127,13 @@ def test_an_interrupted_run_resumes_to_the_same_weights(tmp_path: Path) -> None:
     assert sessions[-1]["cpu"] == cpu_model()
     assert sessions[-1]["cpu_numerics"] == cpu_environment()
     assert sessions[-1]["threads"] == SMALL.threads
+    # and what each start took: its episodes, its updates, wall and CPU seconds by part
+    times = json.loads((parts / TIMES_NAME).read_text())
+    assert [(t["from_episode"], t["to_episode"]) for t in times] == [(0, 2), (2, 4)]
+    whole_times = json.loads((whole / TIMES_NAME).read_text())
+    assert sum(t["updates"] for t in times) == whole_times[0]["updates"] > 0
+    assert times[1]["cpu_s_by_part"]["update"] > 0
+    assert "episodes 2 to 4 on 3 slots (cpu)" in describe_times(times[1])
 
 
 def test_a_resume_with_another_seed_or_configuration_is_refused(tmp_path: Path) -> None:

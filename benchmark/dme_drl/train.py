@@ -245,25 +245,27 @@ def train(config: TrainingConfig, out: Path, seed: int, episodes: int | None = N
     if resume and (out / LOG_NAME).exists():
         trainer.load_checkpoint()
     checkpoints.record_machine(out, trainer.episode, config.threads)
-    first = trainer.episode
+    first = (trainer.episode, trainer.updates)
     trainer.run(episodes or config.episodes, progress)
     trainer.times = _record_times(out, first, trainer, time.perf_counter() - wall,
                                   time.process_time() - cpu)  # fmt: skip
     return trainer
 
 
-def _record_times(out: Path, first: int, trainer: Trainer, wall: float,
+def _record_times(out: Path, first: tuple[int, int], trainer: Trainer, wall: float,
                   cpu: float) -> dict[str, Any]:  # fmt: skip
-    """Append this start's wall and CPU seconds, by part, to the run's ``times.json``."""
+    """Append this start's wall and CPU seconds, by part, to the run's ``times.json`` (``first``:
+    the episodes and updates done when it started)."""
     import json
 
     path = out / TIMES_NAME
     sessions = json.loads(path.read_text()) if path.is_file() else []
     session = {
-        "from_episode": first, "to_episode": trainer.episode, "envs": trainer.config.envs,
+        "from_episode": first[0], "to_episode": trainer.episode, "envs": trainer.config.envs,
         "device": trainer.device, "wall_s": round(wall, 1), "cpu_s": round(cpu, 1),
         "cpu_s_by_part": {k: round(v, 1) for k, v in trainer.seconds.items()},
-        "updates": trainer.updates, "load_average": [round(x, 2) for x in os.getloadavg()],
+        "updates": trainer.updates - first[1],
+        "load_average": [round(x, 2) for x in os.getloadavg()],
     }  # fmt: skip
     sessions.append(session)
     path.write_text(json.dumps(sessions, indent=1) + "\n")
