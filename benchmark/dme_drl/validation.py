@@ -23,6 +23,7 @@ from benchmark.dme_drl.goal_env import Assignment, GoalEnv
 from benchmark.dme_drl.inference import SlotsChooser
 from benchmark.dme_drl.model import Actor
 from benchmark.dme_drl.team import TeamController
+from benchmark.envs.draws import key_options
 from benchmark.learning.selection import Checkpoint
 from benchmark.sim.metrics import episode_metrics
 from benchmark.sim.schedule import EpisodeKey
@@ -61,13 +62,7 @@ def play(actors: list[Actor], distance_inputs: bool, ds: Dataset, keys: list[Epi
             playing.pop(slot, None)
             return None
         playing[slot] = index
-        key = keys[index]
-        return 0, {
-            "map": key.map_index,
-            "condition": ds.conditions[key.condition].name,
-            "start": ds.manifest.start_corners[key.start],
-            "replicate": key.replicate,
-        }
+        return 0, key_options(ds, keys[index])
 
     env = GoalEnv(min(envs, len(keys)), ds, keys[0].split, None, assign)
     team = TeamController(env.num_envs, env.n_robots, env.shape, distance_inputs)

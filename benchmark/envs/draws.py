@@ -18,6 +18,13 @@ FRESH_REPLICATES = 1 << 30
 OPTION_KEYS = ("map", "condition", "start", "replicate")
 
 
+def key_options(ds: Dataset, key: EpisodeKey) -> dict[str, Any]:
+    """The reset ``options`` that fix every part of ``key``'s episode (:func:`draw_key` then
+    draws ``key`` itself; replicate 0 is the benchmark's frozen episode)."""
+    return {"map": key.map_index, "condition": ds.conditions[key.condition].name,
+            "start": ds.manifest.start_corners[key.start], "replicate": key.replicate}  # fmt: skip
+
+
 def draw_key(
     rng: np.random.Generator,
     ds: Dataset,

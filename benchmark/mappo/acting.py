@@ -18,7 +18,7 @@ from benchmark.api.policy import Action, Observation, Policy, PolicyFactory, Rob
 from benchmark.harness.submission import read_manifest
 from benchmark.learning.tracks import track_weights
 from benchmark.mappo.features import NO_DIRECTION, decision_input, radius_of
-from benchmark.mappo.model import Actor, masked_logits
+from benchmark.mappo.model import Actor, draw, masked_logits, open_probabilities
 from benchmark.mappo.weights import load_weights
 
 Chooser = Callable[[torch.Tensor, np.ndarray], int]
@@ -68,12 +68,10 @@ def sampling_factory(actor: Actor) -> PolicyFactory:
     def make(ctx: RobotContext) -> MappoRobot:
         rng = ctx.rng
 
-        def draw(logits: torch.Tensor, mask: np.ndarray) -> int:
-            probs = torch.softmax(masked_logits(logits, torch.from_numpy(mask)).double(), 0)
-            p = probs.numpy()
-            return int(rng.choice(len(p), p=p / p.sum()))
+        def choose(logits: torch.Tensor, mask: np.ndarray) -> int:
+            return draw(open_probabilities(logits, torch.from_numpy(mask)), rng)
 
-        return MappoRobot(actor, draw)
+        return MappoRobot(actor, choose)
 
     return make
 

@@ -15,18 +15,14 @@ import torch
 from benchmark.dataset import load_dataset
 from benchmark.learning.compare import CONTROLS, Report, compare_factories
 from benchmark.mappo.acting import greedy_factory, random_direction_factory, sampling_factory
-from benchmark.mappo.features import input_size
 from benchmark.mappo.model import Actor
-from benchmark.mappo.weights import load_weights
+from benchmark.mappo.weights import build_actor, load_weights
 
 
 def untrained_actor(meta: dict, seed: int) -> Actor:
     """The shipped architecture freshly initialised as training initialises it (orthogonal
     weights, the small last layer), from ``seed``."""
-    actor = Actor(input_size(int(meta["radius"])), int(meta["hidden"]), int(meta["layers"]),
-                  bool(meta["recurrent"]), torch.Generator().manual_seed(seed),
-                  sector_head=bool(meta.get("sector_head", False)))  # fmt: skip
-    return actor.eval()
+    return build_actor(meta, torch.Generator().manual_seed(seed)).eval()
 
 
 def compare(weights: Path, dataset: str | None = None, maps: int = 20, seed: int = 0,

@@ -11,6 +11,7 @@ start in it; the MLP ignores both, so one training code serves the two.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -132,6 +133,17 @@ def open_mask(mask: torch.Tensor) -> torch.Tensor:
     first = torch.zeros_like(mask)
     first[..., 0] = True
     return mask | (none & first)
+
+
+def open_probabilities(logits: torch.Tensor, mask: torch.Tensor) -> np.ndarray:
+    """float64[..., 8]: the actor's distribution over the open sectors (0 where closed)."""
+    return torch.softmax(masked_logits(logits, mask).double(), dim=-1).numpy()
+
+
+def draw(probabilities: np.ndarray, rng: np.random.Generator) -> int:
+    """A direction drawn from one robot's ``probabilities`` with its generator: what the
+    shipped policy and the validation that chose it both draw."""
+    return int(rng.choice(len(probabilities), p=probabilities / probabilities.sum()))
 
 
 def masked_logits(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

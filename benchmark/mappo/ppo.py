@@ -47,7 +47,8 @@ def _huber(error: torch.Tensor, delta: float) -> torch.Tensor:
 def update(actor: Actor, critic: Critic, optimisers: tuple[torch.optim.Optimizer, ...],
            value_norm: ValueNorm, rollout: Rollout, config: MappoConfig,
            generator: torch.Generator) -> dict[str, Any]:  # fmt: skip
-    """``epochs`` passes of ``minibatches`` over the batch; returns the mean of :data:`STATS`."""
+    """``epochs`` passes of ``minibatches`` over the batch; returns :data:`STATS`, the
+    minibatches' means and the batch's explained variance (of the returns by the values)."""
     c = config
     values = value_norm.denormalise(rollout.values)
     advantages, returns = gae(rollout, values, value_norm.denormalise(rollout.last_values),
@@ -69,14 +70,14 @@ def update(actor: Actor, critic: Critic, optimisers: tuple[torch.optim.Optimizer
     states = (rollout.actor_states[::length].reshape(-1, c.hidden),
               rollout.critic_states[::length].reshape(-1, c.hidden))  # fmt: skip
     count = seqs["actions"].shape[1]
-    sums = dict.fromkeys(STATS, 0.0)
+    sums: dict[str, float] = {}
     batches = 0
     for _ in range(c.epochs):
         order = torch.randperm(count, generator=generator).to(rollout.actions.device)
         for part in order.chunk(c.minibatches):
             step = _minibatch(actor, critic, optimisers, value_norm, seqs, states, part, c)
             for name, value in step.items():
-                sums[name] += value
+                sums[name] = sums.get(name, 0.0) + value
             batches += 1
     out = {name: round(total / batches, 6) for name, total in sums.items()}
     out["explained_variance"] = round(explained, 6)
@@ -128,5 +129,4 @@ def _minibatch(actor: Actor, critic: Critic, optimisers: tuple[torch.optim.Optim
         kl = float(((ratio - 1) - log_ratio).mean())
         clipped_share = float(((ratio - 1).abs() > c.clip).float().mean())
     return {"policy_loss": policy_loss.item(), "value_loss": value_loss.item(),
-            "entropy": entropy.item(), "kl": kl, "clip_fraction": clipped_share,
-            "explained_variance": 0.0}  # fmt: skip
+            "entropy": entropy.item(), "kl": kl, "clip_fraction": clipped_share}  # fmt: skip

@@ -16,18 +16,20 @@ from typing import Any
 import numpy as np
 import torch
 
+from benchmark.dataset import Dataset
 from benchmark.envs.batched import BatchedExplorationEnv
 from benchmark.mappo.config import MappoConfig
 from benchmark.mappo.features import SECTOR_FEATURES, network_input, sector_features
 from benchmark.mappo.model import Actor, Critic, masked_logits
 
 
-def make_env(config: MappoConfig, split: str = "train",
-             num_envs: int | None = None) -> BatchedExplorationEnv:  # fmt: skip
+def make_env(config: MappoConfig, split: str = "train", num_envs: int | None = None,
+             dataset: Dataset | None = None) -> BatchedExplorationEnv:  # fmt: skip
     """The batched env MAPPO trains on, or, with another ``split``, is validated on (there
-    with all of the dataset's conditions: each episode's options name its own)."""
+    with all of the dataset's conditions: each episode's options name its own); ``dataset``
+    the config's, already loaded."""
     return BatchedExplorationEnv(
-        num_envs or config.num_envs, config.dataset, split,
+        num_envs or config.num_envs, dataset or config.dataset, split,
         config.conditions if split == "train" else None, reward=config.reward,
         observation_format="egocentric", egocentric_radius=config.radius,
         action_format="directions",

@@ -17,10 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from benchmark.dataset import Dataset, load_dataset
+from benchmark.dataset import load_dataset
+from benchmark.envs.draws import key_options
 from benchmark.learning.selection import selection_keys
 from benchmark.mappo.config import MappoConfig
-from benchmark.mappo.model import Actor, masked_logits
+from benchmark.mappo.model import Actor, draw, masked_logits, open_probabilities
 from benchmark.mappo.rollout import env_inputs, make_env
 from benchmark.sim.metrics import episode_metrics
 from benchmark.sim.schedule import EpisodeKey
@@ -40,11 +41,6 @@ class Validation:
     """Every episode's (steps as scored, distance, completed), in the order of the keys."""
 
 
-def _options(ds: Dataset, key: EpisodeKey) -> dict[str, object]:
-    return {"map": key.map_index, "condition": ds.conditions[key.condition].name,
-            "start": ds.manifest.start_corners[key.start], "replicate": key.replicate}  # fmt: skip
-
-
 def _directions(logits: torch.Tensor, masks: torch.Tensor, rngs: list[np.random.Generator] | None,
                 live: np.ndarray) -> np.ndarray:  # fmt: skip
     """Each robot's direction from the actor's logits [B, 8]: the most likely open one, or with
@@ -55,10 +51,9 @@ def _directions(logits: torch.Tensor, masks: torch.Tensor, rngs: list[np.random.
     chosen = torch.argmax(masked, dim=-1).numpy()
     if rngs is None:
         return chosen
-    probs = torch.softmax(masked.double(), dim=-1).numpy()
+    probs = open_probabilities(logits, masks)
     for row in np.flatnonzero(live & masks.any(dim=-1).numpy()):
-        p = probs[row]
-        chosen[row] = rngs[row].choice(len(p), p=p / p.sum())
+        chosen[row] = draw(probs[row], rngs[row])
     return chosen
 
 
@@ -69,13 +64,13 @@ def validate(actor: Actor, config: MappoConfig, keys: list[EpisodeKey] | None = 
     (``config.test_policy``)."""
     ds = load_dataset(config.dataset)
     keys = keys or selection_keys(ds)
-    env = make_env(config, SPLIT, num_envs=len(keys))
+    env = make_env(config, SPLIT, num_envs=len(keys), dataset=ds)
     rules, n = env.rules, env.n_robots
     rngs = None
     if config.test_policy == "sample":  # every robot's generator as a benchmark run seeds it
         rngs = [np.random.Generator(np.random.PCG64(key.policy_seed(ds.seed, robot)))
                 for key in keys for robot in range(n)]  # fmt: skip
-    observations, _ = env.reset(seed=0, options=[_options(ds, key) for key in keys])
+    observations, _ = env.reset(seed=0, options=[key_options(ds, key) for key in keys])
     state = torch.zeros(len(keys) * n, config.hidden)
     starts = torch.ones(len(keys) * n, dtype=torch.bool)
     scores: list[tuple[float, float, bool] | None] = [None] * len(keys)

@@ -29,6 +29,14 @@ def save_weights(path: Path, actor: Actor, meta: dict[str, Any]) -> None:
     tmp.replace(path)
 
 
+def build_actor(meta: dict[str, Any], generator: torch.Generator | None = None) -> Actor:
+    """The actor ``meta`` describes, freshly initialised (from ``generator``, as training
+    initialises it)."""
+    return Actor(input_size(int(meta["radius"])), int(meta["hidden"]), int(meta["layers"]),
+                 bool(meta["recurrent"]), generator,
+                 sector_head=bool(meta.get("sector_head", False)))  # fmt: skip
+
+
 def load_weights(path: Path) -> tuple[dict[str, Any], Actor]:
     """The metadata and the actor (in evaluation mode) of a weights file."""
     if not path.is_file():
@@ -36,13 +44,7 @@ def load_weights(path: Path) -> tuple[dict[str, Any], Actor]:
     try:
         blob = torch.load(path, weights_only=True, map_location="cpu")
         meta, state = blob["meta"], blob["actor"]
-        actor = Actor(
-            input_size(int(meta["radius"])),
-            int(meta["hidden"]),
-            int(meta["layers"]),
-            bool(meta["recurrent"]),
-            sector_head=bool(meta.get("sector_head", False)),
-        )
+        actor = build_actor(meta)
         actor.load_state_dict(state)
     except (RuntimeError, KeyError, TypeError, ValueError, EOFError, pickle.UnpicklingError) as exc:
         raise WeightsError(f"{path}: not a MAPPO weights file ({exc})") from None
