@@ -1,4 +1,6 @@
-"""DME-DRL's action space: directions, their sectors and the frontier target each selects."""
+"""DME-DRL's action space: directions, their sectors and the frontier target each selects, the
+compiled search checked against the definition (path distances, frontier mask, ties to the
+smaller (row, col)) on maps made to hold ties, walls and unreachable frontiers."""
 
 from __future__ import annotations
 
@@ -55,6 +57,46 @@ def test_each_target_is_the_nearest_reachable_frontier_of_its_sector() -> None:
         mine = sector_of(rows - position[0], cols - position[1]) == k
         best = min(zip(d[rows[mine], cols[mine]], rows[mine], cols[mine], strict=True))
         assert (best[1], best[2]) == target
+
+
+def _definition(local: np.ndarray, position: tuple[int, int]) -> tuple[list, list]:
+    """Each sector's nearest reachable frontier cell but the robot's own, from the planning
+    helpers, as the module docstring defines it."""
+    frontier = frontier_mask(local)
+    frontier[position] = False
+    d = path_distances(local, position)
+    rows, cols = np.nonzero(frontier & np.isfinite(d))
+    sectors = sector_of(rows - position[0], cols - position[1])
+    targets: list = [None] * N_DIRECTIONS
+    distances = [np.inf] * N_DIRECTIONS
+    for k in range(N_DIRECTIONS):
+        mine = sectors == k
+        if mine.any():
+            best = min(zip(d[rows[mine], cols[mine]], rows[mine], cols[mine], strict=True))
+            targets[k], distances[k] = (int(best[1]), int(best[2])), best[0]
+    return targets, distances
+
+
+def test_the_compiled_search_finds_the_definitions_targets_on_random_maps() -> None:
+    rng = np.random.default_rng(11)
+    opened = 0
+    for _ in range(300):
+        h, w = (int(x) for x in rng.integers(2, 30, size=2))
+        local = rng.choice(np.array([-1, 0, 1], dtype=np.int8), size=(h, w), p=[0.35, 0.5, 0.15])
+        position = (int(rng.integers(h)), int(rng.integers(w)))
+        local[position] = 0
+        targets, distances = sector_targets(local, position)
+        want_targets, want_distances = _definition(local, position)
+        assert targets == want_targets
+        assert distances.tolist() == want_distances  # the same floats, inf where masked
+        opened += sum(t is not None for t in targets)
+    assert opened > 600  # most maps open several sectors
+
+
+def test_a_robot_on_a_frontier_cell_is_not_its_own_target() -> None:
+    local = _open_room()
+    targets, _ = sector_targets(local, (3, 3))  # a corner of the known square: a frontier cell
+    assert (3, 3) not in targets and targets == _definition(local, (3, 3))[0]
 
 
 def test_a_direction_without_a_reachable_frontier_is_masked() -> None:

@@ -1,5 +1,6 @@
-"""The ``directions`` action format: its compiled sector search (``team_targets``) finds exactly
-the targets of ``benchmark.api.sectors.sector_targets``, the reference it replaced for speed, on
+"""The ``directions`` action format: its team-at-once sector search (``team_targets``) finds
+exactly the targets of ``benchmark.api.sectors.sector_targets`` robot by robot (itself checked
+against the sectors' definition in ``tests/test_dme_sectors.py``), on
 real episodes and on maps made to hold ties and walled-off frontiers, and on a batch of teams
 as on each; a masked direction goes to the nearest open sector (or is refused with ``strict``),
 and the infos say which sector each direction took."""

@@ -215,6 +215,51 @@ def nearest_frontier(local, h, w, source):
 
 
 @njit(cache=True)
+def sector_keys(local, h, w, source, table, out):
+    """Per sector of ``table`` (int64[2H - 1, 2W - 1], the sector of each offset, at [dr + H -
+    1, dc + W - 1]), the least ``cost * H * W + cell`` over the reachable frontier cells but
+    ``source``, into ``out`` (int64[8]; UNREACHABLE where the sector has none).
+
+    Dijkstra settles cells in the order of that very key, so a sector's first settled frontier
+    cell is its answer, and the search stops once all eight have one.
+    """
+    n = h * w
+    for k in range(8):
+        out[k] = UNREACHABLE
+    found = 0
+    r0, c0 = source // w, source % w
+    dist = np.full(n, UNREACHABLE, dtype=np.int64)
+    closed = np.zeros(n, dtype=np.bool_)
+    heap = np.empty(8 * n + 1, dtype=np.int64)
+    dist[source] = 0
+    size = _push(heap, 0, source)
+    while size > 0 and found < 8:
+        key, size = _pop(heap, size)
+        cell = key % n
+        if closed[cell]:
+            continue
+        closed[cell] = True
+        r, c = cell // w, cell % w
+        if cell != source and is_frontier(local, h, w, cell):
+            k = table[r - r0 + h - 1, c - c0 + w - 1]
+            if out[k] == UNREACHABLE:
+                out[k] = key
+                found += 1
+        for m in range(1, 9):
+            rr, cc = r + DR[m], c + DC[m]
+            if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                continue
+            nb = rr * w + cc
+            if local[nb] != 0 or closed[nb]:
+                continue
+            cost = dist[cell] + _COST[m]
+            if cost < dist[nb]:
+                dist[nb] = cost
+                size = _push(heap, size, cost * n + nb)
+    return out
+
+
+@njit(cache=True)
 def information_gain(local, h, w, cells, off_r, off_c, start, in_r, in_c):
     """For each flat cell, the unknown cells a scan from it could reveal, on the robot's map.
 

@@ -7,14 +7,18 @@ direction's target is its sector's frontier cell nearest by known-free path (tie
 (row, col)); a direction whose sector holds no reachable frontier is masked out.
 
 It reads nothing but a robot's own map and cell, so a policy may use it as DME-DRL does, and the
-environment's ``directions`` actions (``docs/env.md``) route by it.
+environment's ``directions`` actions (``docs/env.md``) route by it. The search is one compiled
+pass (:func:`sector_keys`), which the environment's batched kernels call too, so a policy in a
+sandbox finds its targets as fast as the environment that trained it.
 """
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 
-from benchmark.api.planning import frontier_mask, path_distances
+from benchmark.api import search
 from benchmark.api.policy import Cell
 
 N_DIRECTIONS = 8
@@ -26,22 +30,36 @@ def sector_of(dr: np.ndarray, dc: np.ndarray) -> np.ndarray:
     return (np.rint(bearing / 45.0).astype(np.int64)) % N_DIRECTIONS
 
 
+@cache
+def sector_table(h: int, w: int) -> np.ndarray:
+    """int64[2H - 1, 2W - 1]: the sector of each offset (dr, dc), at [dr + H - 1, dc + W - 1]
+    (the robot's own cell, offset (0, 0), has none and is never looked up). Read-only."""
+    dr, dc = np.meshgrid(np.arange(1 - h, h), np.arange(1 - w, w), indexing="ij")
+    with np.errstate(invalid="ignore"):
+        table = sector_of(dr, dc)
+    table.flags.writeable = False
+    return table
+
+
+sector_keys = search.sector_keys
+"""The compiled search (:func:`benchmark.api.search.sector_keys`): per sector, the least ``cost
+* H * W + cell`` over the reachable frontier cells of a flat map but the robot's own cell, the
+integer path costs ordering cells exactly as their distances do and the cell breaking ties to
+the smaller (row, col). The environment's batched kernels call it too."""
+
+
 def sector_targets(local_map: np.ndarray, position: Cell) -> tuple[list[Cell | None], np.ndarray]:
-    """Each direction's target (None where masked) and its path distance (inf where masked)."""
-    frontier = frontier_mask(local_map)
-    frontier[position] = False  # a robot standing on a frontier cell is already there
-    distance = path_distances(local_map, position)
-    rows, cols = np.nonzero(frontier & np.isfinite(distance))
-    targets: list[Cell | None] = [None] * N_DIRECTIONS
-    best = np.full(N_DIRECTIONS, np.inf)
-    if len(rows):
-        sectors = sector_of(rows - position[0], cols - position[1])
-        d = distance[rows, cols]
-        # Row-major cells in order of distance: the first cell of each sector is its target.
-        order = np.lexsort((cols, rows, d))
-        for i in order:
-            k = sectors[i]
-            if targets[k] is None:
-                targets[k] = (int(rows[i]), int(cols[i]))
-                best[k] = d[i]
-    return targets, best
+    """Each direction's target (None where masked) and its path distance in moves, float64[8]
+    (inf where masked)."""
+    h, w = local_map.shape
+    flat = np.ascontiguousarray(local_map, dtype=np.int8).ravel()
+    keys = np.empty(N_DIRECTIONS, dtype=np.int64)
+    sector_keys(flat, h, w, position[0] * w + position[1], sector_table(h, w), keys)
+    open_ = keys != search.UNREACHABLE
+    cells = h * w
+    distances = np.where(open_, (keys // cells) / search.CARD, np.inf)
+    targets: list[Cell | None] = [
+        (int(key % cells) // w, int(key % cells) % w) if ok else None
+        for key, ok in zip(keys.tolist(), open_.tolist(), strict=True)
+    ]
+    return targets, distances

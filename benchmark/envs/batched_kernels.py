@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit, prange
 
 from benchmark.api import search
-from benchmark.envs.directions import sector_keys
+from benchmark.api.sectors import sector_keys
 from benchmark.sim import kernels
 from benchmark.sim.maps import UNKNOWN
 

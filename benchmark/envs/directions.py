@@ -17,7 +17,6 @@ is walled in) the mask is all zeros and every direction stays, as DME-DRL waits.
 
 from __future__ import annotations
 
-from functools import cache
 from typing import Any
 
 import numpy as np
@@ -26,7 +25,7 @@ from numba import njit
 
 from benchmark.api import search
 from benchmark.api.policy import Cell
-from benchmark.api.sectors import N_DIRECTIONS, sector_of
+from benchmark.api.sectors import N_DIRECTIONS, sector_keys, sector_table
 
 
 def mask_space() -> spaces.Box:
@@ -65,16 +64,10 @@ def sector_cells(maps: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, n
 def team_targets(
     maps: np.ndarray, positions: np.ndarray
 ) -> tuple[list[list[Cell | None]], np.ndarray]:
-    """Each robot's target per direction (None where masked) and the masks, int8[N, 8]: the
-    targets :func:`benchmark.api.sectors.sector_targets` finds, found faster.
-
-    ``sector_targets`` builds a frontier mask and a float distance field, then walks every
-    reachable frontier cell in Python; here one compiled pass per team does it
-    (:func:`_best_keys`): each cell's sector from a table of offsets built once per map shape by
-    the same :func:`~benchmark.api.sectors.sector_of`, and each sector's nearest frontier cell
-    (ties to the smaller (row, col)) as the least ``cost * H * W + cell`` over the compiled
-    search's integer path costs (``sector_targets`` compares these divided by one constant, so
-    the order is the same). ``tests/test_env_directions.py`` checks both agree."""
+    """Each robot's target per direction (None where masked) and the masks, int8[N, 8]: what
+    :func:`benchmark.api.sectors.sector_targets` finds robot by robot, in one compiled call per
+    team (:func:`_best_keys` over :func:`~benchmark.api.sectors.sector_keys`).
+    ``tests/test_env_directions.py`` checks both agree with the sectors' definition."""
     best = _sector_keys(maps, positions)
     h, w = maps.shape[-2:]
     masks = (best != search.UNREACHABLE).astype(np.int8)
@@ -94,7 +87,7 @@ def _sector_keys(maps: np.ndarray, positions: np.ndarray) -> np.ndarray:
     flat = np.ascontiguousarray(maps, dtype=np.int8).reshape(-1, h * w)
     cells = positions.reshape(-1, 2)
     sources = (cells[:, 0] * w + cells[:, 1]).astype(np.int64)
-    return _best_keys(flat, h, w, sources, _sector_table(h, w)).reshape(*lead, N_DIRECTIONS)
+    return _best_keys(flat, h, w, sources, sector_table(h, w)).reshape(*lead, N_DIRECTIONS)
 
 
 @njit(cache=True)
@@ -105,37 +98,6 @@ def _best_keys(maps, h, w, sources, table):
     for i in range(maps.shape[0]):
         sector_keys(maps[i], h, w, sources[i], table, best[i])
     return best
-
-
-@njit(cache=True)
-def sector_keys(local, h, w, source, table, out):
-    """One robot's row of :func:`_best_keys`, into ``out`` (int64[8]): its flat map ``local``,
-    its cell ``source``; the batched env's kernels call it too."""
-    cells = h * w
-    for k in range(N_DIRECTIONS):
-        out[k] = search.UNREACHABLE
-    r0, c0 = source // w, source % w
-    cost = search.distance_field(local, h, w, source, -1)
-    for cell in range(cells):
-        if cell == source or cost[cell] == search.UNREACHABLE:
-            continue
-        if not search.is_frontier(local, h, w, cell):
-            continue
-        k = table[cell // w - r0 + h - 1, cell % w - c0 + w - 1]
-        key = cost[cell] * cells + cell
-        if key < out[k]:
-            out[k] = key
-
-
-@cache
-def _sector_table(h: int, w: int) -> np.ndarray:
-    """int64[2H - 1, 2W - 1]: the sector of each offset (dr, dc), at [dr + H - 1, dc + W - 1]
-    (the robot's own cell, offset (0, 0), has none and is never looked up)."""
-    dr, dc = np.meshgrid(np.arange(1 - h, h), np.arange(1 - w, w), indexing="ij")
-    with np.errstate(invalid="ignore"):
-        table = sector_of(dr, dc)
-    table.flags.writeable = False
-    return table
 
 
 def add_direction_infos(

@@ -15,9 +15,8 @@ import numpy as np
 from benchmark.api.geometry import offsets
 from benchmark.api.policy import Cell
 from benchmark.api.protocol import Rules
-from benchmark.api.sectors import N_DIRECTIONS
+from benchmark.api.sectors import N_DIRECTIONS, sector_table
 from benchmark.envs import batched_kernels as bk
-from benchmark.envs.directions import _sector_table
 from benchmark.envs.tally import DISTANCES
 from benchmark.envs.team_batch import TeamBatch
 from benchmark.sim.maps import UNKNOWN
@@ -138,7 +137,7 @@ class Slots:
         h, w = self.shape
         return (
             self.maps, self.explorable, self.before, self.pos, DISTANCES, self.own_known,
-            self.own_explorable, self.moved, directions, h, w, _sector_table(h, w), self.best,
+            self.own_explorable, self.moved, directions, h, w, sector_table(h, w), self.best,
         )  # fmt: skip
 
     def team(self, slots: np.ndarray | None = None) -> TeamBatch:

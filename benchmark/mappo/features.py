@@ -99,17 +99,27 @@ def _blocks(length: int, count: int) -> tuple[np.ndarray, np.ndarray]:
     return lo[:-1], np.maximum(lo[1:], lo[:-1] + 1)
 
 
-def _block_counts(hit: np.ndarray, rows: tuple, cols: tuple) -> np.ndarray:
-    """Cells of ``hit`` in every block, by a summed-area table."""
-    table = np.zeros((hit.shape[0] + 1, hit.shape[1] + 1), dtype=np.int64)
-    table[1:, 1:] = hit.cumsum(0).cumsum(1)
-    (r0, r1), (c0, c1) = rows, cols
-    return (
-        table[np.ix_(r1, c1)]
-        - table[np.ix_(r0, c1)]
-        - table[np.ix_(r1, c0)]
-        + table[np.ix_(r0, c0)]
-    )
+@cache
+def _pooling(h: int, w: int, s: int) -> tuple[tuple, np.ndarray]:
+    """The corners of every block in a summed-area table (rows then columns, each as index
+    arrays that broadcast to [S, S]) and each block's 1 / cells, for an H x W map."""
+    (r0, r1), (c0, c1) = _blocks(h, s), _blocks(w, s)
+    rows, cols = (r1[:, None], r0[:, None]), (c1[None, :], c0[None, :])
+    corners = tuple((r, c) for r in rows for c in cols)  # (r1,c1), (r1,c0), (r0,c1), (r0,c0)
+    return corners, np.outer(1.0 / (r1 - r0), 1.0 / (c1 - c0))
+
+
+def _pooled(local: np.ndarray, s: int) -> np.ndarray:
+    """float64[3, S, S]: the share of free, obstacle and unknown cells in every block, from one
+    summed-area table of the three (one cumulative sum, not three: this runs every decision)."""
+    h, w = local.shape
+    table = np.zeros((3, h + 1, w + 1), dtype=np.int32)
+    hits = np.stack([local == _FREE, local == _OBSTACLE, local == _UNKNOWN])
+    np.cumsum(hits, axis=1, out=table[:, 1:, 1:])
+    np.cumsum(table[:, 1:, 1:], axis=2, out=table[:, 1:, 1:])
+    (a, b, c, d), scales = _pooling(h, w, s)
+    counts = table[:, a[0], a[1]] - table[:, b[0], b[1]] - table[:, c[0], c[1]]
+    return (counts + table[:, d[0], d[1]]) * scales  # the order of the per-channel sums
 
 
 def _in_block(cell: int, edges: tuple) -> np.ndarray:
@@ -136,9 +146,7 @@ def egocentric_image(obs: Observation, radius: int = RADIUS) -> np.ndarray:
         for channel, value in ((5, _FREE), (6, _OBSTACLE), (7, _UNKNOWN)):
             planes[channel] = picked == value
     else:
-        scales = np.outer(1.0 / (rows[1] - rows[0]), 1.0 / (cols[1] - cols[0]))
-        for channel, value in ((5, _FREE), (6, _OBSTACLE), (7, _UNKNOWN)):
-            planes[channel] = _block_counts(local == value, rows, cols) * scales
+        planes[5:8] = _pooled(local, s)
     planes[8] = np.outer(_in_block(r0, rows), _in_block(c0, cols))
     for j, cell in enumerate(obs.teammate_positions):
         if j == obs.robot or cell is None or obs.teammate_seen_at[j] < 0:
