@@ -116,7 +116,7 @@ def load_kernels(ds: Dataset, key: EpisodeKey) -> None:
     once in every worker's first episode. Runs no policy code: the robots of ``key``'s world
     ask to stay where they are for one step.
     """
-    from benchmark.api import planning
+    from benchmark.api import planning, sectors
     from benchmark.api.policy import Action
     from benchmark.sim.episode import make_world
 
@@ -131,6 +131,7 @@ def load_kernels(ds: Dataset, key: EpisodeKey) -> None:
     planning.path_distances(local_map, cell)
     planning.information_gain(local_map, [cell])
     planning.is_frontier(local_map, cell)
+    sectors.sector_targets(local_map, cell)
 
 
 # ------------------------------------------------------------------------------ executors
