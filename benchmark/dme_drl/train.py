@@ -220,8 +220,8 @@ class Trainer:
             self.updates = meta["updates"]
         except (OSError, RuntimeError, KeyError, TypeError, ValueError, EOFError) as exc:
             raise TrainingError(f"{folder}: the checkpoint does not load ({exc})") from None
-        _keep_rows(self.out / LOG_NAME, self.episode)
-        selection.keep_until(self.out / selection.SELECTION_NAME, self.episode)
+        checkpoints.keep_rows_through(self.out / LOG_NAME, self.episode - 1)  # episodes from 0
+        checkpoints.keep_rows_through(self.out / selection.SELECTION_NAME, self.episode)
 
 
 def check_device(device: str) -> torch.device:
@@ -295,16 +295,6 @@ def _torch_generator(seq: np.random.SeedSequence) -> torch.Generator:
     g = torch.Generator()
     g.manual_seed(int(seq.generate_state(1, np.uint64)[0] >> 1))
     return g
-
-
-def _keep_rows(path: Path, episodes: int) -> None:
-    """Drop log rows of episodes after the checkpoint: they are played again."""
-    if not path.exists():
-        return
-    lines = path.read_text().splitlines(keepends=True)
-    kept = lines[: 1 + episodes]
-    if len(kept) != len(lines) or (kept and not kept[-1].endswith("\n")):
-        path.write_text("".join(line if line.endswith("\n") else "" for line in kept))
 
 
 def _tensorboard(out: Path) -> Any:

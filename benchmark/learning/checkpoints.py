@@ -1,7 +1,7 @@
 """A training run's checkpoint folder, the same for every method's trainer: written whole into
 a new folder that then replaces the old one, so a kill at any moment leaves one whole
-checkpoint, and read back with its metadata checked against the run resuming it; and the run's
-record of the machines it ran on (``machine.json``)."""
+checkpoint, and read back with its metadata checked against the run resuming it; the logs cut
+back to it on resume; and the run's record of the machines it ran on (``machine.json``)."""
 
 from __future__ import annotations
 
@@ -15,6 +15,20 @@ from typing import Any
 
 CHECKPOINT = "checkpoint"
 META = "meta.json"
+
+
+def keep_rows_through(path: Path, last: int) -> None:
+    """Drop the rows of a CSV log whose first column (an episode or iteration number) is above
+    ``last``, and a partly written last line: a run resumed from its checkpoint plays those
+    again. The header stays; a missing log is left missing."""
+    if not path.exists():
+        return
+    lines = path.read_text().splitlines(keepends=True)
+    kept = lines[:1] + [
+        line for line in lines[1:] if line.endswith("\n") and int(line.split(",")[0]) <= last
+    ]
+    if kept != lines:
+        path.write_text("".join(kept))
 
 
 def fresh_folder(out: Path) -> Path:

@@ -116,15 +116,6 @@ def append(path: Path, checkpoint: Checkpoint) -> None:
         writer.writerow(checkpoint.row())
 
 
-def keep_until(path: Path, episode: int) -> None:
-    """Drop rows of checkpoints after ``episode`` (a resumed run plays them again)."""
-    if path.exists():
-        kept = [c for c in read_selection(path) if c.episode <= episode]
-        path.unlink()
-        for c in kept:
-            append(path, c)
-
-
 def best(checkpoints: list[Checkpoint]) -> Checkpoint:
     """The checkpoint :data:`RULE` picks."""
     if not checkpoints:

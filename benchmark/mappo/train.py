@@ -201,8 +201,8 @@ class Trainer:
             self.since_best = int(meta["since_best"])
         except (OSError, RuntimeError, KeyError, TypeError, ValueError, EOFError) as exc:
             raise TrainingError(f"{folder}: the checkpoint does not load ({exc})") from None
-        _keep_rows(self.out / LOG_NAME, self.iteration)
-        _keep_rows(self.out / SELECTION_NAME, self.iteration)
+        for log in (LOG_NAME, SELECTION_NAME):
+            checkpoints.keep_rows_through(self.out / log, self.iteration)
 
 
 def train(config: MappoConfig, out: Path, seed: int, iterations: int | None = None,
@@ -269,18 +269,6 @@ def _trajectory_fields(config: Any) -> Any:
     if not isinstance(config, dict):
         return config
     return {k: v for k, v in config.items() if k not in ("iterations", "patience")}
-
-
-def _keep_rows(path: Path, iteration: int) -> None:
-    """Drop the rows of iterations after the checkpoint: they are played again."""
-    if not path.exists():
-        return
-    lines = path.read_text().splitlines(keepends=True)
-    kept = lines[:1] + [
-        line for line in lines[1:] if line.endswith("\n") and int(line.split(",")[0]) <= iteration
-    ]
-    if kept != lines:
-        path.write_text("".join(kept))
 
 
 def _add_timing(out: Path, wall: float, cpu: float, iteration: int) -> None:
