@@ -152,7 +152,7 @@ def _train_with_bar(
 
 
 def compare_command(
-    submission: Annotated[Path, typer.Argument(help="A trained DME-DRL submission.")],
+    submission: Annotated[Path, typer.Argument(help="A trained DME-DRL or MAPPO submission.")],
     dataset: Annotated[str | None, typer.Option(help=DATASET_HELP)] = None,
     maps: Annotated[int, typer.Option(help="Training maps to play (16 episodes each).")] = 20,
     seed: Annotated[int, typer.Option(help="Seed of the untrained weights and the intervals.")] = 0,
