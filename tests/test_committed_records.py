@@ -14,7 +14,8 @@ import pytest
 
 from benchmark import PACKAGE_ROOT
 from benchmark.harness.records import read_provenance
-from benchmark.harness.verify import verify_run
+from benchmark.harness.verify import inspect_record, sample_episodes, verify_run
+from benchmark.sim.schedule import EpisodeKey
 
 RECORDS = sorted(p.parent for p in (PACKAGE_ROOT / "submissions").glob("*/runs/*/provenance.json"))
 
@@ -47,12 +48,27 @@ def test_every_baseline_meant_for_floorplan_has_a_full_floorplan_record() -> Non
 
 LONG_EPISODES = ("large-v1",)
 """Tracks whose episodes run to thousands of steps on 100x100 and 200x200 maps (a learned
-method's one episode there is minutes of CPU): their records replay one sampled episode, in the
-slow suite."""
+method's one episode there is up to 8 minutes of CPU, run to T_max): their records replay one
+episode, the record's shortest, in the slow suite."""
 
 
 def _replays(record: Path) -> int:
     return 1 if record.name.split("-test")[0] in LONG_EPISODES else 4
+
+
+def _shortest_episode_nonce(record: Path) -> bytes:
+    """A nonce whose one-episode sample is the record's episode of fewest recorded steps: the
+    replay is then the cheapest the record holds (the sample itself is drawn as ever)."""
+    check = inspect_record(record)
+    line = min(check.lines, key=lambda line: line.metrics.steps)
+    ds = check.dataset
+    shortest = EpisodeKey(line.split, line.map, ds.condition_index(line.condition),
+                          ds.start_index(line.start), line.replicate)  # fmt: skip
+    for i in range(10_000):
+        nonce = i.to_bytes(16, "big")
+        if sample_episodes(record, check.keys, 1, nonce) == [shortest]:
+            return nonce
+    raise AssertionError(f"{record}: no nonce samples its shortest episode")
 
 
 def _params() -> list:  # type: ignore[type-arg]
@@ -67,7 +83,8 @@ def test_committed_record_verifies(record: Path) -> None:
     # this suite also runs on the merge of a pull request. Bundled baselines run as recorded.
     bundled = read_provenance(record).submission.folder.startswith("baselines/")
     replays = _replays(record)
-    verdict = verify_run(record, sample=replays, nonce=bytes(16),
+    nonce = _shortest_episode_nonce(record) if replays == 1 else bytes(16)
+    verdict = verify_run(record, sample=replays, nonce=nonce,
                          isolated=None if bundled else True)  # fmt: skip
     assert verdict.ok, "\n".join(verdict.problems)
     assert verdict.checked == replays
