@@ -10,11 +10,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from typer.testing import CliRunner
 
 from benchmark import PACKAGE_ROOT
+from benchmark.cli.app import app
 from benchmark.dataset import load_dataset
 from benchmark.harness.conformance import CHECK_STEPS
-from benchmark.harness.pr_check import check_pull_request, main
+from benchmark.harness.pr_check import check_pull_request, summary
 from benchmark.harness.pr_scope import Change, code_folder, pull_request_scope
 from benchmark.harness.records import EPISODES_FILE
 from benchmark.harness.runner import default_options, run_submission
@@ -74,9 +76,11 @@ def add_submission(repo: Path, template: Path, with_record: bool = True) -> Path
     return Path(shutil.copytree(template, repo / "submissions" / NAME, ignore=ignore))
 
 
-def pr_check(repo: Path, base: str, capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
-    code = main(["--base", base, "--repo", str(repo)])
-    return code, " ".join(capsys.readouterr().out.split())
+def pr_check(repo: Path, base: str) -> tuple[int, str]:
+    """The harness's verdict of the pull request, as `mre-bench pr-check` prints it (without
+    the folder's lint and type check, which tests/test_contribution_flow.py runs)."""
+    verdict = check_pull_request(base, repo)
+    return (0 if verdict.ok else 1), " ".join(summary(verdict).split())
 
 
 # ------------------------------------------------------------------------------ what changed
@@ -151,10 +155,11 @@ def test_a_baseline_record_is_checked_against_the_baseline_code(tmp_path: Path) 
     assert code_folder(Path("submissions/mine"), tmp_path) == Path("submissions/mine")
 
 
-def test_an_unknown_base_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_an_unknown_base_is_an_error(tmp_path: Path) -> None:
     repo, _ = make_repo(tmp_path / "repo")
-    assert main(["--base", "no-such-branch", "--repo", str(repo)]) == 2
-    assert "no-such-branch" in capsys.readouterr().err
+    done = CliRunner().invoke(app, ["pr-check", "--base", "no-such-branch", "--repo", str(repo)])
+    assert done.exit_code == 2
+    assert "no-such-branch" in done.output
 
 
 # ------------------------------------------------------------------------------ pull requests
@@ -167,10 +172,10 @@ def test_unchanged_submissions_pass_with_a_message(tmp_path: Path, recorded: Pat
     base = git(repo, "rev-parse", "HEAD")
     (repo / "README.md").write_text("only the readme changes\n")
     commit(repo, "docs: a maintainer's change, no submission")
-    # As the workflow runs it: a module, in a fresh process, from another directory.
+    # As the workflow runs it: the command, in a fresh process, from another directory.
     env = {**os.environ, "PYTHONPATH": str(PACKAGE_ROOT)}
     done = subprocess.run(
-        [sys.executable, "-m", "benchmark.harness.pr_check", "--base", base, "--repo", str(repo)],
+        [sys.executable, "-m", "benchmark", "pr-check", "--base", base, "--repo", str(repo)],
         capture_output=True, text=True, cwd=tmp_path, env=env, check=False,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
@@ -178,13 +183,11 @@ def test_unchanged_submissions_pass_with_a_message(tmp_path: Path, recorded: Pat
 
 
 @pytest.mark.slow
-def test_a_valid_submission_with_its_record_passes(
-    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_a_valid_submission_with_its_record_passes(tmp_path: Path, recorded: Path) -> None:
     repo, base = make_repo(tmp_path / "repo")
     add_submission(repo, recorded)
     commit(repo, "add tiny")
-    code, out = pr_check(repo, base, capsys)
+    code, out = pr_check(repo, base)
     assert code == 0, out
     assert f"PASS submissions/{NAME}" in out
     assert "4 episode(s) replayed identically in isolation" in out
@@ -205,12 +208,12 @@ def test_the_replay_reports_its_progress_episode_by_episode(tmp_path: Path, reco
 
 @pytest.mark.slow
 def test_a_submission_without_a_record_fails_saying_what_to_run(
-    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, recorded: Path
 ) -> None:
     repo, base = make_repo(tmp_path / "repo")
     add_submission(repo, recorded, with_record=False)
     commit(repo, "add tiny, forget the record")
-    code, out = pr_check(repo, base, capsys)
+    code, out = pr_check(repo, base)
     assert code == 1
     assert f"FAIL submissions/{NAME}" in out
     assert f"no run record under submissions/{NAME}/runs/" in out
@@ -218,9 +221,7 @@ def test_a_submission_without_a_record_fails_saying_what_to_run(
 
 
 @pytest.mark.slow
-def test_a_tampered_record_fails_naming_the_line(
-    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_a_tampered_record_fails_naming_the_line(tmp_path: Path, recorded: Path) -> None:
     repo, base = make_repo(tmp_path / "repo")
     folder = add_submission(repo, recorded)
     episodes = folder / "runs" / "usar-v1-test" / EPISODES_FILE
@@ -230,14 +231,14 @@ def test_a_tampered_record_fails_naming_the_line(
     lines[2] = lines[2][:at] + str((int(digit) + 1) % 10) + lines[2][at + 1 :]
     episodes.write_text("".join(lines))
     commit(repo, "add tiny, with a better score")
-    code, out = pr_check(repo, base, capsys)
+    code, out = pr_check(repo, base)
     assert code == 1
     assert f"{EPISODES_FILE}: line 3: field 'checksum' does not match the line" in out
 
 
 @pytest.mark.slow
 def test_code_changed_after_the_record_fails_naming_the_code_digest(
-    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, recorded: Path
 ) -> None:
     repo, _ = make_repo(tmp_path / "repo")
     folder = add_submission(repo, recorded)
@@ -246,7 +247,7 @@ def test_code_changed_after_the_record_fails_naming_the_code_digest(
     with (folder / "policy.py").open("a") as f:
         f.write("\n# tuned after the run\n")
     commit(repo, "tune tiny")
-    code, out = pr_check(repo, base, capsys)
+    code, out = pr_check(repo, base)
     assert code == 1
     assert "ok determinism" in out and "FAIL determinism" not in out  # the code passes...
     assert (
@@ -255,9 +256,7 @@ def test_code_changed_after_the_record_fails_naming_the_code_digest(
 
 
 @pytest.mark.slow
-def test_code_that_patches_the_checker_cannot_reach_it(
-    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_code_that_patches_the_checker_cannot_reach_it(tmp_path: Path, recorded: Path) -> None:
     repo, _ = make_repo(tmp_path / "repo")
     folder = add_submission(repo, recorded)
     commit(repo, "add tiny")
@@ -269,7 +268,7 @@ def test_code_that_patches_the_checker_cannot_reach_it(
             "lambda run, **_: benchmark.harness.verify.Verdict(run)\n"
         )
     commit(repo, "tune tiny, and make sure nobody notices")
-    code, out = pr_check(repo, base, capsys)
+    code, out = pr_check(repo, base)
     # The code runs only in the sandbox, which holds the public interface and not the checker:
     # the patch cannot even be imported, and nothing in the verdict's process ever ran it.
     assert code == 1
@@ -277,29 +276,25 @@ def test_code_that_patches_the_checker_cannot_reach_it(
     assert "No module named" in out and "benchmark.harness" in out
 
 
-def test_a_folder_whose_name_is_not_the_manifest_name_fails(
-    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_a_folder_whose_name_is_not_the_manifest_name_fails(tmp_path: Path, recorded: Path) -> None:
     repo, base = make_repo(tmp_path / "repo")
     shutil.copytree(
         recorded, repo / "submissions" / "other", ignore=shutil.ignore_patterns("__pycache__")
     )
     commit(repo, "add tiny under another name")
-    code, out = pr_check(repo, base, capsys)
+    code, out = pr_check(repo, base)
     assert code == 1
     assert "field 'name' is 'tiny', but the folder is 'other'" in out
 
 
-def test_deleting_a_method_is_refused(
-    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_deleting_a_method_is_refused(tmp_path: Path, recorded: Path) -> None:
     repo, _ = make_repo(tmp_path / "repo")
     folder = add_submission(repo, recorded)
     commit(repo, "add tiny")
     base = git(repo, "rev-parse", "HEAD")
     shutil.rmtree(folder)
     commit(repo, "remove tiny")
-    code, out = pr_check(repo, base, capsys)
+    code, out = pr_check(repo, base)
     assert code == 1
     assert "REMOVED" not in out and "nothing to check" not in out
     assert (
@@ -311,9 +306,7 @@ def test_deleting_a_method_is_refused(
         assert f"refused {path}: deletes a file of the run record" in out
 
 
-def test_deleting_another_methods_record_is_refused(
-    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_deleting_another_methods_record_is_refused(tmp_path: Path, recorded: Path) -> None:
     repo, _ = make_repo(tmp_path / "repo")
     folder = add_submission(repo, recorded)
     (folder / "runs" / "floorplan-v1-test").mkdir()
@@ -322,7 +315,7 @@ def test_deleting_another_methods_record_is_refused(
     base = git(repo, "rev-parse", "HEAD")
     shutil.rmtree(folder / "runs" / "floorplan-v1-test")  # tiny vanishes from that track
     commit(repo, "drop tiny's floorplan record")
-    code, out = pr_check(repo, base, capsys)
+    code, out = pr_check(repo, base)
     assert code == 1
     assert (
         f"refused submissions/{NAME}/runs/floorplan-v1-test/{EPISODES_FILE}: deletes a file of "
@@ -331,9 +324,7 @@ def test_deleting_another_methods_record_is_refused(
     assert "ok manifest" not in out  # refused before any of it is checked
 
 
-def test_a_pull_request_touching_only_a_baselines_records_is_refused(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_a_pull_request_touching_only_a_baselines_records_is_refused(tmp_path: Path) -> None:
     repo, _ = make_repo(tmp_path / "repo")
     (repo / "baselines" / "walker_x").mkdir(parents=True)
     (repo / "baselines" / "walker_x" / "submission.toml").write_text("")
@@ -344,7 +335,7 @@ def test_a_pull_request_touching_only_a_baselines_records_is_refused(
     base = git(repo, "rev-parse", "HEAD")
     (record / EPISODES_FILE).write_text("{}\n{}\n")  # re-made under other limits, say
     commit(repo, "a worse reference")
-    code, out = pr_check(repo, base, capsys)
+    code, out = pr_check(repo, base)
     assert code == 1
     assert (
         f"refused submissions/walker_x/runs/usar-v1-test/{EPISODES_FILE}: submissions/walker_x/ "
@@ -356,14 +347,12 @@ def test_a_pull_request_touching_only_a_baselines_records_is_refused(
     ours.mkdir(parents=True)
     (ours / EPISODES_FILE).write_text("{}\n")
     commit(repo, "and a record of Nearest Frontier")
-    code, out = pr_check(repo, base, capsys)
+    code, out = pr_check(repo, base)
     assert code == 1
     assert "the bundled baseline baselines/nearest_frontier/" in out
 
 
-def test_a_committed_numba_cache_is_refused(
-    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_a_committed_numba_cache_is_refused(tmp_path: Path, recorded: Path) -> None:
     repo, base = make_repo(tmp_path / "repo")
     folder = add_submission(repo, recorded)
     cache = folder / "__pycache__" / "policy.plan-12.py311.nbi"
@@ -371,18 +360,60 @@ def test_a_committed_numba_cache_is_refused(
     cache.write_bytes(b"\x80\x04N.")
     git(repo, "add", "-f", str(cache))  # past the .gitignore, as a contributor could
     commit(repo, "add tiny, with its warm cache")
-    code, out = pr_check(repo, base, capsys)
+    code, out = pr_check(repo, base)
     assert code == 1
     rel = cache.relative_to(repo).as_posix()
     assert f"refused {rel}: a compiled cache" in out and "outside the code digest" in out
     assert "ok manifest" not in out
 
 
+# ------------------------------------------------------------------------------ the working tree
+
+
+def test_a_tree_that_differs_from_its_last_commit_is_not_checked(
+    tmp_path: Path, recorded: Path
+) -> None:
+    """As issue 30 found it: the new folder not yet committed. The check judges base...HEAD,
+    so it refuses, naming what to commit and what to remove, instead of passing vacuously."""
+    repo, base = make_repo(tmp_path / "repo")
+    folder = add_submission(repo, recorded)
+    (repo / "try").mkdir()
+    (repo / "try" / "episodes.jsonl").write_text("{}\n")  # a quick try's output beside it
+    (repo / "README.md").write_text("edited\n")
+    verdict = check_pull_request(base, repo)
+    assert not verdict.ok and verdict.submission is None
+    text = " ".join(summary(verdict).split())
+    assert text.startswith("NOT CHECKED the working tree differs from HEAD")
+    assert f"submissions/{NAME}/policy.py: not tracked; commit it" in text
+    assert "try/episodes.jsonl: not tracked; outside the submission folder: remove it" in text
+    assert "README.md: modified; outside the submission folder" in text
+    assert "FAIL" not in text and "PASS" not in text
+    # Committed, the same folder is judged (and the strays must go first).
+    git(repo, "add", str(folder))
+    git(repo, "commit", "-q", "-m", "add tiny")
+    still = check_pull_request(base, repo).uncommitted
+    assert [line.split(":")[0] for line in still] == ["README.md", "try/episodes.jsonl"]
+
+
+def test_an_ignored_file_the_check_would_read_is_named(tmp_path: Path, recorded: Path) -> None:
+    repo, base = make_repo(tmp_path / "repo")
+    (repo / ".gitignore").write_text("__pycache__/\n*.pt\n")
+    commit(repo, "ignore weights")
+    folder = add_submission(repo, recorded)
+    (folder / "weights.pt").write_bytes(b"weights")  # in the code digest, never pushed
+    (folder / "__pycache__").mkdir()
+    (folder / "__pycache__" / "policy.cpython-311.pyc").write_bytes(b"")  # rightly ignored
+    commit(repo, "add tiny")
+    lines = check_pull_request(base, repo).uncommitted
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"submissions/{NAME}/weights.pt: ignored by git, so the pull ")
+
+
 # ------------------------------------------------------------------------------ what may change
 
 
 def test_changes_outside_the_submission_folder_are_refused_each_named(
-    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, recorded: Path
 ) -> None:
     repo, base = make_repo(tmp_path / "repo")
     add_submission(repo, recorded)
@@ -397,7 +428,7 @@ def test_changes_outside_the_submission_folder_are_refused_each_named(
         (repo / rel).parent.mkdir(parents=True, exist_ok=True)
         (repo / rel).write_text(text)
     commit(repo, "add tiny, and a few things besides")
-    code, out = pr_check(repo, base, capsys)
+    code, out = pr_check(repo, base)
     assert code == 1
     assert f"changes {len(strays)} path(s) it may not" in out
     for rel in strays:
@@ -405,9 +436,7 @@ def test_changes_outside_the_submission_folder_are_refused_each_named(
     assert "ok manifest" not in out  # refused before any of it is checked
 
 
-def test_another_methods_records_are_refused(
-    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_another_methods_records_are_refused(tmp_path: Path, recorded: Path) -> None:
     repo, _ = make_repo(tmp_path / "repo")
     other = repo / "submissions" / "other" / "runs" / "usar-v1-test"
     other.mkdir(parents=True)
@@ -417,16 +446,14 @@ def test_another_methods_records_are_refused(
     add_submission(repo, recorded)
     (other / EPISODES_FILE).write_text("")  # a competitor's record, emptied
     commit(repo, "add tiny, and clear the competition")
-    code, out = pr_check(repo, base, capsys)
+    code, out = pr_check(repo, base)
     assert code == 1
     assert f"refused submissions/other/runs/usar-v1-test/{EPISODES_FILE}:" in out
     assert f"refused submissions/{NAME}/policy.py:" in out
     assert "changes submissions/other/, submissions/tiny/" in out
 
 
-def test_a_submission_named_after_a_bundled_baseline_fails(
-    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_a_submission_named_after_a_bundled_baseline_fails(tmp_path: Path, recorded: Path) -> None:
     repo, _ = make_repo(tmp_path / "repo")
     (repo / "baselines" / "nearest_frontier").mkdir(parents=True)
     shutil.copy(
@@ -438,7 +465,7 @@ def test_a_submission_named_after_a_bundled_baseline_fails(
     folder = shutil.copytree(recorded, repo / "submissions" / "nearest_frontier")
     (folder / "submission.toml").write_text(MANIFEST.replace(NAME, "nearest_frontier"))
     commit(repo, "a better nearest frontier")
-    code, out = pr_check(repo, base, capsys)
+    code, out = pr_check(repo, base)
     assert code == 1
     assert (
         "refused submissions/nearest_frontier/submission.toml: submissions/nearest_frontier/ "
@@ -480,13 +507,13 @@ def make_policy(ctx):
 
 @pytest.mark.slow
 def test_a_submission_printing_a_forged_report_fails_the_check(
-    tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, recorded: Path
 ) -> None:
     repo, base = make_repo(tmp_path / "repo")
     folder = add_submission(repo, recorded, with_record=False)
     (folder / "policy.py").write_text(FORGER)
     commit(repo, "add tiny, with its verdict already written")
-    code, out = pr_check(repo, base, capsys)
+    code, out = pr_check(repo, base)
     assert code == 1
     assert "forged" not in out
     assert "FAIL episode:" in out and "move 99 is not in 0..8" in out

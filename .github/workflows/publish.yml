@@ -73,7 +73,9 @@ jobs:
           python -m pip install --quiet -e '.[dev]'
 
       - name: Score the committed records
-        run: mre-bench score submissions/
+        # The one command that writes the published scores file (without --out, `score` writes
+        # out/scores.json, so nobody else's run changes a tracked file).
+        run: mre-bench score submissions/ --out leaderboard/scores.json
 
       - name: Keep the scores for commit-scores (made before any submission's code has run)
         uses: actions/upload-artifact@v4

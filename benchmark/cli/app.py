@@ -18,6 +18,7 @@ from benchmark.cli.episode import episode
 from benchmark.cli.heldout import app as heldout_app
 from benchmark.cli.leaderboard import app as leaderboard_app
 from benchmark.cli.perf import perf_command
+from benchmark.cli.pr_check import pr_check_command
 from benchmark.cli.run import run
 from benchmark.cli.score import score
 from benchmark.cli.train import compare_command, train_command
@@ -47,6 +48,7 @@ app.command(name="episode")(episode)
 app.command(name="perf")(perf_command)
 app.command(name="run")(run)
 app.command(name="verify")(verify)
+app.command(name="pr-check")(pr_check_command)
 app.command(name="score")(score)
 app.command(name="compare")(compare_runs)
 

@@ -45,8 +45,29 @@ def perf_command(
             "(docs/env.md, 'Speed').",
         ),
     ] = False,
+    sandboxed: Annotated[
+        Path | None,
+        typer.Option(
+            help="Instead: this submission's cost per episode sandboxed (as `pr-check` replays "
+            "it) beside in process, on each of --tracks, and the full replay's expected time "
+            "(docs/speed.md). Runs the code in process too: your own code only.",
+        ),
+    ] = None,
+    tracks: Annotated[
+        str, typer.Option(help="With --sandboxed: comma-separated datasets.")
+    ] = "usar-v1,floorplan-v1",
+    episodes: Annotated[
+        int, typer.Option(min=1, help="With --sandboxed: episodes per track, spread out.")
+    ] = 40,
+    workers: Annotated[
+        int | None,
+        typer.Option(min=1, help="With --sandboxed: replay processes (default: one per core)."),
+    ] = None,
 ) -> None:
     """Measure the simulator's speed and print team-steps per second."""
+    if sandboxed is not None:
+        _sandboxed_table(sandboxed, tracks.split(","), episodes, workers)
+        return
     if env:
         stdout.print(_env_table(quick))
         return
@@ -114,6 +135,39 @@ def _rates_table(ds: Dataset, walk: PolicyFactory, nf: PolicyFactory, quick: boo
         "team-steps/s on the same episodes and moves"
     )
     return table
+
+
+def _sandboxed_table(folder: Path, tracks: list[str], episodes: int, workers: int | None) -> None:
+    """Per-episode cost sandboxed and in process, per track, and the full replays' estimate."""
+    import os
+
+    from benchmark.dataset import DatasetError
+    from benchmark.harness.sandbox import SandboxUnavailable
+    from benchmark.harness.submission import SubmissionError
+    from benchmark.perf.sandboxed import episode_cost
+
+    n = workers or os.cpu_count() or 1
+    table = Table(title=f"mre-bench perf --sandboxed {folder} (seconds per episode)")
+    for column in ("track", "episodes", "in process", "sandboxed", "sandboxed CPU",
+                   "sandbox start", f"on {n} workers", "full replay"):  # fmt: skip
+        table.add_column(column, justify="left" if column == "track" else "right")
+    total = 0.0
+    try:
+        for track in tracks:
+            c = episode_cost(folder, track.strip(), episodes, n)
+            total += c.protocol_estimate
+            table.add_row(
+                c.dataset, str(c.episodes), f"{c.in_process:.3f}", f"{c.sandboxed:.3f}",
+                f"{c.sandboxed_cpu:.3f}", f"{c.start:.1f}", f"{c.on_workers:.3f}",
+                f"{c.protocol_estimate / 60:.1f} min ({c.protocol} ep.)",
+            )  # fmt: skip
+    except (SubmissionError, DatasetError, SandboxUnavailable) as exc:
+        raise fail(str(exc)) from None
+    table.caption = (
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; the replays of "
+        f"every track: about {total / 60:.1f} min, plus the conformance check"
+    )
+    stdout.print(table)
 
 
 def _env_table(quick: bool) -> Table:

@@ -1,4 +1,9 @@
-"""``mre-bench score``: validate run records, score the complete ones, write the scores file."""
+"""``mre-bench score``: validate run records, score the complete ones, write the scores file.
+
+Without ``--out`` the file goes to ``out/scores.json``, which git ignores: the published
+``leaderboard/scores.json`` is written only by the publishing workflow, which names it
+(``mre-bench score submissions/ --out leaderboard/scores.json``), so a contributor who scores
+their records never changes a tracked file."""
 
 from __future__ import annotations
 
@@ -20,7 +25,11 @@ def score(
         Path, typer.Argument(help="Folder of submissions (each with runs/*), or one run.")
     ],
     out: Annotated[
-        Path | None, typer.Option(help="Scores file (default: leaderboard/scores.json).")
+        Path | None,
+        typer.Option(
+            help="Scores file (default: out/scores.json, which git ignores; the publishing "
+            "workflow alone writes leaderboard/scores.json)."
+        ),
     ] = None,
 ) -> None:
     """Validate every run record, score the complete ones, and write the scores file."""
@@ -31,7 +40,7 @@ def score(
         raise fail(f"{root}: not a folder")
     with err.status("scoring") as status:
         scores = score_records(root, progress=lambda rel: status.update(f"reading {rel}"))
-    target = out or PACKAGE_ROOT / "leaderboard" / SCORES_FILE
+    target = out or PACKAGE_ROOT / "out" / SCORES_FILE
     write_scores(scores, target)
     _print_scores(scores)
     for refusal in scores.refused:

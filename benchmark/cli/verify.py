@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Annotated
 
@@ -31,6 +32,10 @@ def verify(
     submission: Annotated[
         Path | None, typer.Option(help="Submission folder, if not the recorded one.")
     ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option(min=1, help="Processes replaying episodes (default: one per core)."),
+    ] = None,
 ) -> None:
     """Check a run record and replay its episodes; report every difference.
 
@@ -52,8 +57,9 @@ def verify(
         stdout.print(f"nonce: {drawn.hex()}", highlight=False)
     chosen = None if all_episodes else sample
     bad = 0
+    n = workers or os.cpu_count() or 1
     for folder in folders:
-        if not _verify_folder(folder, chosen, drawn, isolated, submission):
+        if not _verify_folder(folder, chosen, drawn, isolated, submission, n):
             bad += 1
     if bad:
         raise typer.Exit(1)
@@ -65,23 +71,23 @@ def _verify_folder(
     nonce: bytes | None,
     isolated: bool | None,
     submission: Path | None,
+    workers: int,
 ) -> bool:
-    """Verify one run folder with a progress bar, print OK or FAIL and its problems: passed?"""
-    from rich.progress import Progress
-
+    """Verify one run folder with its progress (a bar on a terminal, lines off one), print OK
+    or FAIL and its problems: passed?"""
+    from benchmark.cli.progress import episode_progress
     from benchmark.dataset import DatasetError
     from benchmark.harness.records import RecordError
     from benchmark.harness.submission import SubmissionError
     from benchmark.harness.verify import verify_run
 
     try:
-        with Progress(console=err, transient=True) as bar:
-            task = bar.add_task(f"replaying {folder.name}", total=None)
+        with episode_progress(err) as progress:
 
             def advance(done: int, total: int) -> None:
-                bar.update(task, completed=done, total=total)
+                progress(folder.name, done, total)
 
-            verdict = verify_run(folder, sample, nonce, isolated, submission, advance)
+            verdict = verify_run(folder, sample, nonce, isolated, submission, advance, workers)
     except (RecordError, SubmissionError, DatasetError) as exc:
         err.print(styled("bold red", "FAIL", f" {folder}: {exc}"), highlight=False)
         return False

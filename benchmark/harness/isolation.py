@@ -42,6 +42,7 @@ from benchmark.sim.episode import (
     play,
     robot_contexts,
 )
+from benchmark.sim.world import World
 
 SETUP_TIMEOUT_S = 120.0
 """Default bound on starting a sandbox and on building one robot's policy for an episode."""
@@ -195,6 +196,34 @@ class IsolatedRunner:
         box.output.take()  # what the warm-up printed is not an episode's
         return seed_caches(self.seed, caches)
 
+    def _begin_all(self, spec: EpisodeSpec) -> None:
+        """Every robot's policy built for ``spec``: all sandboxes told at once, so that they
+        build in parallel, their answers then read in robot order (the first failure raised,
+        as if they had been built one by one)."""
+        self._ready(spec.rules.n_robots)
+        for box, ctx in zip(self.sandboxes, robot_contexts(spec), strict=True):
+            box.wait_ready(ctx.robot)
+        started: list[float | PolicyError] = []
+        for ctx, seed, box in zip(
+            robot_contexts(spec), spec.policy_seeds, self.sandboxes, strict=True
+        ):
+            fields = _context_fields(ctx, seed, self.training_run)
+            try:
+                started.append(box.start(fields, self.setup_timeout, ctx.robot))
+            except PolicyError as exc:
+                started.append(exc)
+                break  # as one by one: the robots after it are not started
+        for robot, (box, deadline) in enumerate(zip(self.sandboxes, started, strict=False)):
+            if isinstance(deadline, PolicyError):
+                raise deadline
+            box.ask_episode(None, self.setup_timeout, robot, 0, deadline=deadline)
+
+    def _end_all(self) -> list[tuple[Any, Any] | None]:
+        """End the episode in every sandbox: all told at once (each host cleans up in
+        parallel), then each confirmation read; see :meth:`RobotSandbox.end`."""
+        deadlines = [box.ask_end() for box in self.sandboxes]
+        return [box.confirm_end(d) for box, d in zip(self.sandboxes, deadlines, strict=True)]
+
     def run(self, spec: EpisodeSpec, record_maps: bool = False) -> EpisodeResult:
         if self._warm:
             self._warm = False
@@ -203,21 +232,15 @@ class IsolatedRunner:
         error: str | None = None
         stalled = False
         try:
-            self._ready(spec.rules.n_robots)
-            for box, ctx in zip(self.sandboxes, robot_contexts(spec), strict=True):
-                box.wait_ready(ctx.robot)
-            for ctx, seed, box in zip(
-                robot_contexts(spec), spec.policy_seeds, self.sandboxes, strict=True
-            ):
-                fields = _context_fields(ctx, seed, self.training_run)
-                box.begin(fields, self.setup_timeout, ctx.robot)
+            self._begin_all(spec)
         except PolicyError as exc:
             error = str(exc)
             stalled = isinstance(exc, LateAnswer)
         if error is None:
-            error = play(world, _RemoteTeam(self))
-        for robot, box in enumerate(self.sandboxes):
-            if box.end() is None and error is None:
+            error = play(world, _RemoteTeam(self, world))
+        ended = self._end_all()
+        for robot, confirmed in enumerate(ended):
+            if confirmed is None and error is None:
                 error = str(PolicyError(robot, world.step, "its sandbox did not end the episode "
                                         f"within {END_TIMEOUT_S:g} s (stopped)"))  # fmt: skip
         self.outputs = {robot: box.output.take() for robot, box in enumerate(self.sandboxes)}
@@ -233,13 +256,31 @@ class IsolatedRunner:
 
 
 class _RemoteTeam:
-    def __init__(self, runner: IsolatedRunner) -> None:
-        self.runner = runner
+    """Every robot's observation of a step is sent when robot 0 is asked, so that the robots'
+    sandboxes decide in parallel; each answer is then read when the simulator asks for it, in
+    robot order, within the decision timeout from when its observation was sent. A robot's
+    observation does not depend on its teammates' actions of the same step (the world plays
+    them all at once), so what each robot is sent and answers is what it would be one by one.
+    """
+
+    def __init__(self, runner: IsolatedRunner, world: World) -> None:
+        self.runner, self.world = runner, world
+        self.due: list[float | PolicyError] = []
 
     def act(self, robot: int, obs: Observation) -> object:
-        reply = self.runner.sandboxes[robot].ask_episode(
-            ("obs", obs_fields(obs)), self.runner.decision_timeout, robot, obs.step
-        )
+        runner, timeout = self.runner, self.runner.decision_timeout
+        if robot == 0:
+            self.due = []
+            for r, box in enumerate(runner.sandboxes):
+                seen = obs if r == 0 else self.world.observe(r)
+                try:
+                    self.due.append(box.post(("obs", obs_fields(seen)), timeout, r, obs.step))
+                except PolicyError as exc:  # raised when that robot's answer is asked for
+                    self.due.append(exc)
+        due = self.due[robot]
+        if isinstance(due, PolicyError):
+            raise due
+        reply = runner.sandboxes[robot].ask_episode(None, timeout, robot, obs.step, deadline=due)
         return _action(reply)
 
 

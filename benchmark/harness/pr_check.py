@@ -2,23 +2,24 @@
 conformance check, every run record it carries replays identically in the sandbox, and nothing
 outside the folder changes.
 
-Run by ``.github/workflows/submissions.yml`` as ``python -m benchmark.harness.pr_check --base
-origin/main --repo PR_CHECKOUT``, from the base branch's own checkout, so the code that judges is
-never the pull request's; a contributor can run the same command in their clone before pushing.
+Run by ``.github/workflows/submissions.yml`` as ``mre-bench pr-check --base origin/main --repo
+PR_CHECKOUT`` (:mod:`benchmark.cli.pr_check`), from the base branch's own checkout, so the code
+that judges is never the pull request's; a contributor runs the same command in their clone
+before pushing. It judges ``base...HEAD`` and refuses to run while the working tree differs from
+``HEAD`` (:mod:`benchmark.harness.pr_tree`), so on a contributor's machine it judges exactly what
+the pull request will hold.
 
 The submission's code never runs in this process: the conformance check runs in its untrusted
 mode (every episode through :class:`~benchmark.harness.isolation.IsolatedRunner`) and returns its
-verdict here as a Python value, and the records are replayed isolated. Nothing the code prints,
-patches or leaves behind reaches the verdict. What a pull request may change is the business of
-:mod:`benchmark.harness.pr_scope`.
+verdict here as a Python value, and every record is replayed once, isolated, by the replay
+``mre-bench verify`` runs (:func:`benchmark.harness.verify.verify_run`), on ``workers``
+processes. Nothing the code prints, patches or leaves behind reaches the verdict. What a pull
+request may change is the business of :mod:`benchmark.harness.pr_scope`.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,21 +27,23 @@ from benchmark import PACKAGE_ROOT
 from benchmark.dataset import DatasetError
 from benchmark.harness.conformance import check_submission
 from benchmark.harness.pr_scope import (
-    PRCheckError,
     baseline_name_taken,
     bundled_baselines,
     changes,
     code_folder,
     pull_request_scope,
 )
+from benchmark.harness.pr_tree import tree_differences
 from benchmark.harness.records import RecordError
-from benchmark.harness.sandbox import SandboxUnavailable
 from benchmark.harness.submission import SubmissionError
 from benchmark.harness.verify import verify_run
 
 Log = Callable[[str], None]
 Progress = Callable[[str, int, int], None]
 """``(label, done, total)``, after each replayed episode."""
+Before = Callable[[Path, Path], list[tuple[bool, str]]]
+"""``(repo, folder) -> [(passed, detail)]``: checks that read the folder without running its
+code (lint, types), made before the conformance check; any failure stops the check there."""
 
 
 @dataclass
@@ -66,10 +69,15 @@ class PullRequestVerdict:
     """Paths the pull request may not change, each with why; any refuses it unchecked."""
     submission: SubmissionVerdict | None = None
     """The changed submission folder's verdict; None if refused or none changed."""
+    uncommitted: list[str] = field(default_factory=list)
+    """Paths where the working tree differs from ``HEAD``, each with what to do
+    (:func:`~benchmark.harness.pr_tree.tree_differences`); any stops the check unchecked."""
 
     @property
     def ok(self) -> bool:
-        return not self.refused and (self.submission is None or self.submission.ok)
+        if self.refused or self.uncommitted:
+            return False
+        return self.submission is None or self.submission.ok
 
 
 # ------------------------------------------------------------------------------ checking
@@ -81,6 +89,8 @@ def check_changed(
     dataset: str | None = None,
     log: Log | None = None,
     progress: Progress | None = None,
+    workers: int = 1,
+    before: Before | None = None,
 ) -> SubmissionVerdict:
     """Conformance check (untrusted mode), then a full isolated replay of every run record, of
     ``submissions/<name>`` (whose code may be the bundled baseline's, see
@@ -96,6 +106,14 @@ def check_changed(
         verdict.problems.append(taken)
         return verdict
 
+    for passed, detail in before(repo, folder) if before is not None else []:
+        (verdict.passed if passed else verdict.problems).append(detail)
+    if verdict.problems:
+        verdict.problems.append(
+            "fix the above first: the record pins the code's digest, so the run is made again "
+            "after any change to the code"
+        )
+        return verdict
     say(f"{folder}: conformance check, every policy sandboxed")
     report = check_submission(code, dataset, untrusted=True)
     for item in report.items:
@@ -113,7 +131,7 @@ def check_changed(
         )
         return verdict
     for run in record_dirs:
-        _replay(run.relative_to(repo), repo, code, verdict, say, progress)
+        _replay(run.relative_to(repo), repo, code, verdict, say, progress, workers)
     return verdict
 
 
@@ -124,17 +142,19 @@ def _replay(
     verdict: SubmissionVerdict,
     say: Log,
     progress: Progress | None,
+    workers: int,
 ) -> None:
     """Replay every episode of one record, isolated, into the verdict."""
-    say(f"replaying every episode of {rel}, each policy sandboxed")
+    say(f"replaying every episode of {rel}, each policy sandboxed, on {workers} worker(s)")
     advance = None if progress is None else (lambda done, total: progress(str(rel), done, total))
     try:
         # The record must replay with the code of this pull request: the folder is given, so the
         # path recorded on the contributor's machine does not matter (the manifest and the code
         # digest still must match).
         result = verify_run(
-            repo / rel, sample=None, isolated=True, submission=code, progress=advance
-        )
+            repo / rel, sample=None, isolated=True, submission=code, progress=advance,
+            workers=workers,
+        )  # fmt: skip
     except (RecordError, SubmissionError, DatasetError) as exc:
         verdict.problems.append(f"run record {rel}: {exc}")
         return
@@ -153,22 +173,36 @@ def check_pull_request(
     dataset: str | None = None,
     log: Log | None = None,
     progress: Progress | None = None,
+    workers: int = 1,
+    before: Before | None = None,
 ) -> PullRequestVerdict:
-    """Check the pull request from ``base`` to ``HEAD`` in ``repo``: its scope, then its folder."""
+    """Check the pull request from ``base`` to ``HEAD`` in ``repo``: that the working tree is
+    ``HEAD``, the pull request's scope, then its folder."""
     repo = repo.resolve()
     # A bundled baseline's name is reserved whether the checker's tree or the pull request's has it.
     scope = pull_request_scope(changes(base, repo), bundled_baselines(PACKAGE_ROOT, repo))
-    verdict = PullRequestVerdict(refused=scope.refused)
+    verdict = PullRequestVerdict(uncommitted=tree_differences(repo, scope.folder))
+    if verdict.uncommitted:
+        return verdict
+    verdict.refused = scope.refused
     if scope.folder is not None and not scope.refused:
-        verdict.submission = check_changed(scope.folder, repo, dataset, log, progress)
+        verdict.submission = check_changed(
+            scope.folder, repo, dataset, log, progress, workers, before
+        )
     return verdict
-
-
-# ------------------------------------------------------------------------------ the command
 
 
 def summary(verdict: PullRequestVerdict) -> str:
     """A plain-text report for the CI log."""
+    if verdict.uncommitted:
+        lines = [f"NOT CHECKED the working tree differs from HEAD in {len(verdict.uncommitted)}"
+                 " path(s), so the check would not judge what the pull request holds:"]  # fmt: skip
+        lines.extend(f"  {line}" for line in verdict.uncommitted)
+        lines.append(
+            "commit what belongs to the method's folder and remove the rest (`git status`), "
+            "then run the check again"
+        )
+        return "\n".join(lines)
     if verdict.refused:
         lines = [f"FAIL the pull request changes {len(verdict.refused)} path(s) it may not:"]
         lines.extend(f"  refused {r}" for r in verdict.refused)
@@ -190,65 +224,3 @@ def summary(verdict: PullRequestVerdict) -> str:
         lines.extend(f"       {r}" for r in rest)
     lines.append(f"{v.folder}: {len(v.problems)} problem(s)" if v.problems else "all pass")
     return "\n".join(lines)
-
-
-@contextmanager
-def terminal_progress() -> Iterator[Progress | None]:
-    """A progress bar per replayed record on stderr when it is a terminal, else nothing (a CI
-    log gets the plain lines of ``log``)."""
-    if not sys.stderr.isatty():
-        yield None
-        return
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        TaskID,
-        TextColumn,
-        TimeRemainingColumn,
-    )
-    from rich.progress import Progress as Bar
-
-    columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn())
-    with Bar(*columns, TimeRemainingColumn(), console=Console(stderr=True)) as bar:
-        tasks: dict[str, TaskID] = {}
-
-        def advance(label: str, done: int, total: int) -> None:
-            if label not in tasks:
-                tasks[label] = bar.add_task(f"replaying {label}", total=total)
-            bar.update(tasks[label], completed=done, total=total)
-
-        yield advance
-
-
-def main(argv: Sequence[str] | None = None, repo: Path = PACKAGE_ROOT) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmark.harness.pr_check",
-        description="Check the submission a pull request changes, as the CI workflow does.",
-    )
-    parser.add_argument("--base", required=True, help="The branch merged into, e.g. origin/main.")
-    parser.add_argument(
-        "--repo", type=Path, default=repo, help="The repository (default: this checkout)."
-    )
-    parser.add_argument(
-        "--dataset", default=None, help="Dataset of the conformance check (default: as check's)."
-    )
-    args = parser.parse_args(argv)
-    try:
-        with terminal_progress() as progress:
-            verdict = check_pull_request(
-                args.base,
-                args.repo,
-                args.dataset,
-                log=lambda m: print(m, file=sys.stderr, flush=True),
-                progress=progress,
-            )
-    except (PRCheckError, DatasetError, SandboxUnavailable) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(summary(verdict))
-    return 0 if verdict.ok else 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())

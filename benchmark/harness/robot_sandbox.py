@@ -98,9 +98,15 @@ class RobotSandbox:
 
     def begin(self, fields: dict[str, Any], timeout: float, robot: int) -> None:
         """Start the robot's episode: a fresh socket for its process, then its policy built."""
+        self.ask_episode(None, timeout, robot, 0, deadline=self.start(fields, timeout, robot))
+
+    def start(self, fields: dict[str, Any], timeout: float, robot: int) -> float:
+        """Send the robot's episode its fresh socket and fields without waiting for its policy
+        (:meth:`ask_episode` with no request reads that answer); the deadline of the answer."""
+        deadline = time.monotonic() + timeout
         ours, theirs = socket.socketpair()
         try:
-            channel.send(self.control, ("new", fields), time.monotonic() + timeout)
+            channel.send(self.control, ("new", fields), deadline)
             socket.send_fds(self.control, [b"\0"], [theirs.fileno()])
         except (ChannelError, OSError) as exc:
             ours.close()
@@ -110,24 +116,48 @@ class RobotSandbox:
             theirs.close()
         ours.setblocking(False)
         self.episode = ours
-        self.ask_episode(None, timeout, robot, 0)
+        return deadline
 
-    def ask_episode(self, request: tuple | None, timeout: float, robot: int, step: int) -> dict:
-        """Send ``request`` (None: just read) to the episode's process and read its answer."""
+    def post(self, request: tuple, timeout: float, robot: int, step: int) -> float:
+        """Send ``request`` to the episode's process without waiting; the deadline of its
+        answer, which :meth:`ask_episode` with no request and that deadline reads."""
         assert self.episode is not None
         deadline = time.monotonic() + timeout
+        try:
+            channel.send(self.episode, request, deadline)
+        except ChannelError as exc:
+            raise self._failed(exc, robot, step, "", timeout) from None
+        return deadline
+
+    def ask_episode(
+        self,
+        request: tuple | None,
+        timeout: float,
+        robot: int,
+        step: int,
+        deadline: float | None = None,
+    ) -> dict:
+        """Send ``request`` (None: just read) to the episode's process and read its answer, due
+        ``timeout`` seconds from now or by ``deadline`` (that of an earlier :meth:`post`)."""
+        assert self.episode is not None
+        deadline = time.monotonic() + timeout if deadline is None else deadline
         doing = "" if step or request is not None else " building the policy"
         try:
             if request is not None:
                 channel.send(self.episode, request, deadline)
             reply = channel.receive(self.episode, deadline)
         except ChannelError as exc:
-            if exc.closed and not exc.late:
-                raise PolicyError(robot, step, self._ended_why(doing)) from None
-            raise self._broken(robot, step, exc, doing, timeout) from None
+            raise self._failed(exc, robot, step, doing, timeout) from None
         if "error" in reply:
             raise PolicyError(robot, step, str(reply["error"]))
         return reply
+
+    def _failed(
+        self, exc: ChannelError, robot: int, step: int, doing: str, timeout: float
+    ) -> PolicyError:
+        if exc.closed and not exc.late:
+            return PolicyError(robot, step, self._ended_why(doing))
+        return self._broken(robot, step, exc, doing, timeout)
 
     def _ended_why(self, doing: str) -> str:
         """Why the episode's process went away (it exited, or broke a limit): ends the episode
@@ -143,13 +173,29 @@ class RobotSandbox:
         writable places emptied by the host. The host's (exit code, reason), or None if it did
         not confirm in time, and then the whole sandbox is killed. With ``harvest``, the numba
         caches the episode compiled are put there first."""
+        return self.confirm_end(self.ask_end(harvest is not None), harvest)
+
+    def ask_end(self, harvest: bool = False) -> float | None:
+        """Tell the host the episode is over without waiting (:meth:`confirm_end` reads its
+        answer); the deadline of that answer, or None if no episode was being played."""
         if self.episode is None:
-            return (None, None)
+            return None
         self.episode.close()
         self.episode = None
         deadline = time.monotonic() + END_TIMEOUT_S
         try:
-            channel.send(self.control, ("end", "harvest" if harvest is not None else ""), deadline)
+            channel.send(self.control, ("end", "harvest" if harvest else ""), deadline)
+        except ChannelError:
+            return -1.0  # already past: confirm_end kills the sandbox
+        return deadline
+
+    def confirm_end(
+        self, deadline: float | None, harvest: dict[str, bytes] | None = None
+    ) -> tuple[Any, Any] | None:
+        """The host's answer to :meth:`ask_end` (see :meth:`end`)."""
+        if deadline is None:
+            return (None, None)
+        try:
             cap = channel.MAX_FRAME if harvest is None else HARVEST_FRAME
             reply = channel.decode(channel.read_frame(self.control, deadline, cap))
         except ChannelError:

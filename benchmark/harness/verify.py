@@ -25,6 +25,7 @@ import numpy as np
 from benchmark import PACKAGE_ROOT
 from benchmark.api.protocol import PROTOCOL_VERSION
 from benchmark.dataset import Dataset, load_dataset
+from benchmark.harness.executors import play_all
 from benchmark.harness.records import (
     EPISODES_FILE,
     PROVENANCE_FILE,
@@ -35,7 +36,7 @@ from benchmark.harness.records import (
     read_episodes,
     read_provenance,
 )
-from benchmark.harness.runner import EpisodePlayer, line_key, select_keys
+from benchmark.harness.run_plan import line_key, select_keys
 from benchmark.harness.submission import read_manifest
 from benchmark.sim.schedule import EpisodeKey
 
@@ -49,7 +50,7 @@ class Verdict:
     nonce: bytes | None = None
     """The nonce the sample was drawn with; None when every episode was replayed."""
     replayed: list[tuple[str, int, str, str, int]] = dataclasses.field(default_factory=list)
-    """The record keys of the replayed episodes, in order."""
+    """The record keys of the replayed episodes, in canonical order."""
 
     @property
     def ok(self) -> bool:
@@ -148,8 +149,9 @@ def verify_run(
     isolated: bool | None = None,
     submission: Path | None = None,
     progress: Callable[[int, int], None] | None = None,
+    workers: int = 1,
 ) -> Verdict:
-    """Verify one run folder; ``sample=None`` replays every episode.
+    """Verify one run folder; ``sample=None`` replays every episode, on ``workers`` processes.
 
     The sample is drawn by :func:`sample_episodes` from the record and ``nonce`` (a fresh one
     from :func:`fresh_nonce` when None; the verdict holds it). ``isolated`` overrides the
@@ -181,21 +183,21 @@ def verify_run(
     options = provenance.options
     if isolated is not None:
         options = options.model_copy(update={"isolated": isolated})
-    player = EpisodePlayer(sub_folder, manifest.entry_point, ds, options)
-    try:
-        for i, key in enumerate(chosen):
-            text, *_ = player.play(key)
-            replayed = EpisodeLine.model_validate_json(text)
-            recorded = by_key[line_key(ds, key)]
-            if text != recorded.to_line():
-                diff = "; ".join(differences(recorded, replayed))
-                verdict.problems.append(f"episode {json.dumps(recorded.key)}: {diff}")
-            verdict.checked += 1
-            verdict.replayed.append(recorded.key)
-            if progress is not None:
-                progress(i + 1, len(chosen))
-    finally:
-        player.close()
+    player_args = (str(sub_folder), manifest.entry_point, ds.id, options.model_dump_json())
+    # Played as a run plays them (one sandbox per robot and worker, reused episode after
+    # episode), each line compared as it comes, in whatever order the workers finish.
+    results = play_all("local", player_args, chosen, workers, ds, None)
+    found: dict[int, str] = {}
+    for done, (index, (text, *_)) in enumerate(results, start=1):
+        recorded = by_key[line_key(ds, chosen[index])]
+        if text != recorded.to_line():
+            diff = "; ".join(differences(recorded, EpisodeLine.model_validate_json(text)))
+            found[index] = f"episode {json.dumps(recorded.key)}: {diff}"
+        verdict.checked += 1
+        if progress is not None:
+            progress(done, len(chosen))
+    verdict.problems.extend(found[i] for i in sorted(found))  # in canonical order
+    verdict.replayed = [line_key(ds, k) for k in chosen]
     return verdict
 
 
