@@ -19,14 +19,13 @@ from benchmark.harness.records import EPISODES_FILE, PROVENANCE_FILE, read_episo
 from benchmark.harness.runner import default_options, run_submission
 from benchmark.scoring.compare import (
     OVERALL,
-    SEED,
     CompareError,
     Comparison,
     GroupComparison,
-    _stratified,
     compare,
 )
 from benchmark.scoring.scores import METRICS, score
+from benchmark.scoring.stats import strata_mean_ci
 
 ROOT = Path(__file__).resolve().parents[1]
 NF, RW = ROOT / "baselines" / "nearest_frontier", ROOT / "baselines" / "random_walk"
@@ -72,8 +71,8 @@ def steps(lines: list) -> list[float]:
 
 
 def test_sign_convention_nearest_frontier_beats_random_walk_on_steps(runs: dict) -> None:
-    ab = compare(runs["nf30"], runs["rw20"], np.random.default_rng(SEED))
-    ba = compare(runs["rw20"], runs["nf30"], np.random.default_rng(SEED))
+    ab = compare(runs["nf30"], runs["rw20"])
+    ba = compare(runs["rw20"], runs["nf30"])
     for g_ab, g_ba in zip(ab.groups, ba.groups, strict=True):
         s = g_ab.metrics[0]
         assert s.metric == "steps" and not s.higher_is_better
@@ -91,7 +90,7 @@ def test_sign_convention_nearest_frontier_beats_random_walk_on_steps(runs: dict)
 
 
 def test_a_run_compared_with_itself_differs_by_zero(runs: dict) -> None:
-    result = compare(runs["nf30"], runs["nf30"], np.random.default_rng(SEED))
+    result = compare(runs["nf30"], runs["nf30"])
     assert result.shared == result.a.recorded == 30
     for g in result.groups:
         for m in g.metrics:
@@ -100,7 +99,7 @@ def test_a_run_compared_with_itself_differs_by_zero(runs: dict) -> None:
 
 
 def test_runs_of_different_episode_sets_compare_on_the_intersection(runs: dict) -> None:
-    result = compare(runs["nf30"], runs["rw20"], np.random.default_rng(SEED))
+    result = compare(runs["nf30"], runs["rw20"])
     assert (result.a.recorded, result.b.recorded, result.shared) == (30, 20, 20)
     assert [(g.condition, g.episodes, g.maps) for g in result.groups] == [
         ("comm-100", 12, 1), ("comm-80", 8, 1), (OVERALL, 20, 1),
@@ -120,7 +119,7 @@ def test_an_interrupted_run_with_a_torn_last_line_compares_what_it_recorded(
     torn = copy(runs["nf30"], tmp_path)
     lines = (torn / EPISODES_FILE).read_bytes().splitlines(keepends=True)
     (torn / EPISODES_FILE).write_bytes(b"".join(lines[:15]) + lines[15][:100])  # killed mid-write
-    result = compare(torn, runs["rw20"], np.random.default_rng(SEED))
+    result = compare(torn, runs["rw20"])
     assert result.a.torn_tail and not result.b.torn_tail
     assert (result.a.recorded, result.a.selected, result.shared) == (15, 30, 15)
     assert [(g.condition, g.episodes) for g in result.groups] == [
@@ -135,13 +134,13 @@ def test_an_interrupted_run_with_a_torn_last_line_compares_what_it_recorded(
 def test_maps_with_unequal_shared_episodes_keep_their_weight(runs: dict, tmp_path: Path) -> None:
     partial = play(NF, tmp_path / "nf", conditions=["comm-80"], maps=[0, 1], limit=18)
     full = play(RW, tmp_path / "rw", conditions=["comm-80"], maps=[0, 1])
-    result = compare(partial, full, np.random.default_rng(SEED))
+    result = compare(partial, full)
     g = group(result, "comm-80")
     assert (result.shared, g.episodes, g.maps) == (18, 18, 2)  # 12 on map 0, 6 on map 1
     s = g.metrics[0]
     assert s.difference.low <= s.difference.mean <= s.difference.high < 0
     # No spread within a map: a resample that keeps each map's weight can only give the mean.
-    flat = _stratified([np.full(12, 1.0), np.full(6, 4.0)], np.random.default_rng(0))
+    flat = strata_mean_ci([np.full(12, 1.0), np.full(6, 4.0)], np.random.default_rng(0))
     assert (flat.mean, flat.low, flat.high) == pytest.approx((2.0, 2.0, 2.0))
 
 
@@ -151,7 +150,7 @@ def test_full_records_agree_with_the_scores_paired_difference(
 ) -> None:
     records = baseline_records(tmp_path_factory)
     nf, rw = (records / name / "runs" / "usar-v1-test" for name in REFERENCE_BASELINES)
-    result = compare(rw, nf, np.random.default_rng(SEED))
+    result = compare(rw, nf)
     entry = next(e for e in score(records).entries if e.name == "random_walk")
     assert [g.condition for g in result.groups] == [c.condition for c in entry.conditions] + [
         OVERALL
@@ -166,10 +165,8 @@ def test_full_records_agree_with_the_scores_paired_difference(
             assert m.mean_a == pytest.approx(scored.estimate.mean)
             assert m.difference.mean == pytest.approx(vs.difference.mean)
             assert (m.a_better, m.tied) == pytest.approx((vs.won, vs.tied))
-            # Other draws of the same stratified bootstrap: bounds within Monte Carlo error.
-            width = vs.difference.high - vs.difference.low
-            assert m.difference.low == pytest.approx(vs.difference.low, abs=0.1 * width + 1e-9)
-            assert m.difference.high == pytest.approx(vs.difference.high, abs=0.1 * width + 1e-9)
+            # One comparison, one interval: both draw from the condition's episodes.
+            assert (m.difference.low, m.difference.high) == (vs.difference.low, vs.difference.high)
 
 
 # ------------------------------------------------------------------------------ output
@@ -185,7 +182,8 @@ def test_output_is_identical_when_run_again_and_json_matches_the_table(
     assert first.read_bytes() == again.read_bytes()
     assert out.replace(str(first), "") == out2.replace(str(again), "")
     data = json.loads(first.read_text())
-    assert data["seed"] == SEED and data["difference"] == "A - B"
+    assert data["compare_version"] == 2 and data["difference"] == "A - B"
+    assert "episode keys" in data["draws"]
     assert set(data["metrics"]) == set(METRICS)
     assert (data["a"]["name"], data["b"]["name"]) == ("nearest_frontier", "random_walk")
     assert data["shared"] == 20
@@ -199,12 +197,21 @@ def test_output_is_identical_when_run_again_and_json_matches_the_table(
 
 
 def test_an_interval_does_not_depend_on_the_other_conditions_compared(runs: dict) -> None:
-    both = compare(runs["nf30"], runs["rw20"], np.random.default_rng(SEED))
-    one = compare(runs["nf-comm100"], runs["rw20"], np.random.default_rng(SEED))
+    both = compare(runs["nf30"], runs["rw20"])
+    one = compare(runs["nf-comm100"], runs["rw20"])
     assert [g.condition for g in one.groups] == ["comm-100", OVERALL]
     assert group(one, "comm-100") == group(both, "comm-100")
-    other_seed = compare(runs["nf30"], runs["rw20"], np.random.default_rng(SEED + 1))
-    assert group(other_seed, "comm-100").metrics[1] != group(both, "comm-100").metrics[1]
+    # Other episodes, other draws: the overall groups (30 and 12 episodes) resample differently.
+    assert group(one, OVERALL) != group(both, OVERALL)
+
+
+def test_the_order_episodes_were_recorded_in_does_not_change_an_interval(
+    runs: dict, tmp_path: Path
+) -> None:
+    shuffled = copy(runs["nf30"], tmp_path)
+    lines = (shuffled / EPISODES_FILE).read_bytes().splitlines(keepends=True)
+    (shuffled / EPISODES_FILE).write_bytes(b"".join(lines[::-1]))
+    assert compare(shuffled, runs["rw20"]).groups == compare(runs["nf30"], runs["rw20"]).groups
 
 
 # ------------------------------------------------------------------------------ refusals
@@ -217,7 +224,7 @@ def refused(a: Path, b: Path) -> str:
     assert f"error: cannot compare {a} with {b}:" in out
     assert "Traceback" not in out
     with pytest.raises(CompareError):
-        compare(a, b, np.random.default_rng(SEED))
+        compare(a, b)
     return out
 
 

@@ -1,5 +1,5 @@
-"""Scoring a method over its training runs: the two-way bootstrap over runs and episodes, the
-IQM, and `score` grouping a submission's run records by training run."""
+"""Scoring a method over its training runs: the episodes' bootstrap and the runs' t component,
+the IQM, and `score` grouping a submission's run records by training run."""
 
 from __future__ import annotations
 
@@ -15,14 +15,14 @@ from benchmark.harness.verify import inspect_record
 from benchmark.scoring import scores as scores_module
 from benchmark.scoring.scores import score
 from benchmark.scoring.seeds import (
-    bootstrap_run_means,
+    combined,
     iqm,
     rank_runs,
     runs_iqm_ci,
     runs_mean_ci,
     runs_paired,
 )
-from benchmark.scoring.stats import bootstrap_means, mean_ci, paired, rank_groups
+from benchmark.scoring.stats import Estimate, mean_ci, paired, rank_groups
 
 # ---------------------------------------------------------------------------- the estimators
 
@@ -47,9 +47,8 @@ def test_one_run_gives_exactly_the_one_run_statistics() -> None:
     rng = np.random.default_rng(7)
     a, b = rng.normal(70, 10, (10, 12)), rng.normal(75, 10, (10, 12))
     assert runs_mean_ci(a[None], np.random.default_rng(1)) == mean_ci(a, np.random.default_rng(1))
-    assert np.array_equal(
-        bootstrap_run_means(a[None], np.random.default_rng(2)),
-        bootstrap_means(a, np.random.default_rng(2)),
+    assert runs_iqm_ci(a[None], np.random.default_rng(2)) == runs_iqm_ci(
+        a[None], np.random.default_rng(2)
     )
     one = runs_paired(a[None], b[None], np.random.default_rng(3), False)
     ref = paired(a, b, np.random.default_rng(3), False)
@@ -58,9 +57,10 @@ def test_one_run_gives_exactly_the_one_run_statistics() -> None:
     )  # fmt: skip
     names = ["a", "b", "c"]
     arrays = {"a": a, "b": b, "c": a + 0.01}
-    assert rank_runs(
-        names, {n: v[None] for n, v in arrays.items()}, np.random.default_rng(4), False
-    ) == rank_groups(names, arrays, np.random.default_rng(4), False)
+    fresh = lambda: np.random.default_rng(4)  # noqa: E731
+    assert rank_runs(names, {n: v[None] for n, v in arrays.items()}, fresh, False) == rank_groups(
+        names, arrays, fresh, False
+    )
 
 
 def width(e: object) -> float:
@@ -75,9 +75,11 @@ def test_the_interval_widens_when_runs_disagree() -> None:
     narrow = runs_mean_ci(agree, np.random.default_rng(0))
     wide = runs_mean_ci(disagree, np.random.default_rng(0))
     assert width(wide) > 4 * width(narrow)
-    # Runs that agree: about the interval of their pooled episodes, not much wider.
+    # Runs that agree: near the interval of their pooled episodes. Wider all the same: with
+    # three runs, the part of the run means' spread due to the episodes cannot be told from a
+    # training seed's effect, and is counted at t(2) = 4.3 standard errors.
     pooled = mean_ci(agree.transpose(1, 0, 2).reshape(10, -1), np.random.default_rng(0))
-    assert width(narrow) < 2 * width(pooled)
+    assert width(pooled) < width(narrow) < 3 * width(pooled)
     assert width(runs_iqm_ci(disagree, np.random.default_rng(0))) > 4 * width(
         runs_iqm_ci(agree, np.random.default_rng(0))
     )
@@ -108,6 +110,23 @@ def test_draws_come_from_the_generator_passed_in() -> None:
         runs_mean_ci(np.full((2, 2, 2), np.nan), np.random.default_rng(0))
     with pytest.raises(ValueError, match="runs, maps, episodes"):
         runs_mean_ci(np.zeros((2, 2)), np.random.default_rng(0))
+
+
+def test_the_run_component_is_student_s_t_over_the_runs() -> None:
+    # Three runs whose episodes agree exactly within each run: no episode spread at all, so the
+    # interval is the t interval of the three run means, t(2) = 4.3027 standard errors.
+    runs = np.array([70.0, 76.0, 82.0])[:, None, None] * np.ones((3, 4, 5))
+    est = runs_mean_ci(runs, np.random.default_rng(0))
+    se = np.std([70.0, 76.0, 82.0], ddof=1) / np.sqrt(3)
+    assert est.mean == pytest.approx(76.0)
+    assert (est.low, est.high) == pytest.approx((76 - 4.302653 * se, 76 + 4.302653 * se))
+    # Beside an episode interval, in quadrature on each side.
+    both = combined(10.0, Estimate(10.0, 7.0, 14.0), [(1.0, 4.0)])
+    t4 = 2.776445
+    assert (both.low, both.high) == pytest.approx(
+        (10 - np.sqrt(t4**2 + 9), 10 + np.sqrt(t4**2 + 16))
+    )
+    assert combined(10.0, Estimate(10.0, 7.0, 14.0), [(0.0, 4.0)]) == Estimate(10.0, 7.0, 14.0)
 
 
 # ------------------------------------------------------------------------------- scoring
@@ -174,7 +193,7 @@ def test_one_run_entries_keep_the_numbers_they_had(records: Path, two_runs: Path
     steps = np.array([
         line.metrics.steps for line in check.lines if line.condition == cond.condition
     ], dtype=float).reshape(10, -1)  # fmt: skip
-    expected = mean_ci(steps, scores_module._rng("nearest_frontier", cond.condition, "steps"))
+    expected = mean_ci(steps, scores_module.condition_rng(check, cond.condition)())
     got = cond.metrics["steps"].estimate
     assert (got.mean, got.low, got.high) == (expected.mean, expected.low, expected.high)
 

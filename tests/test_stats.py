@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmark.scoring.stats import bootstrap_means, mean_ci, paired, rank_groups
+from benchmark.scoring.stats import (
+    bootstrap_means,
+    mean_ci,
+    paired,
+    rank_groups,
+    strata_mean_ci,
+    stratified_picks,
+)
 
 
 def test_same_seed_same_interval_and_the_seed_matters() -> None:
@@ -78,8 +85,23 @@ def test_ranking_shares_a_rank_only_when_methods_cannot_be_told_apart() -> None:
         "fast_twin": base - 20 + rng.normal(0, 0.5, size=base.shape),
         "slow": base,
     }
-    ranked = rank_groups(list(scores), scores, np.random.default_rng(0), higher_is_better=False)
+    ranked = rank_groups(
+        list(scores), scores, lambda: np.random.default_rng(0), higher_is_better=False
+    )
     by_name = {name: (rank, tied) for rank, name, tied in ranked}
     assert by_name["slow"] == (3, False)
     assert {by_name["fast"][0], by_name["fast_twin"][0]} == {1}
     assert ranked[1][2] is True
+
+
+def test_maps_of_any_size_resample_within_themselves_as_equal_ones_do() -> None:
+    picks = stratified_picks([3, 1, 2], np.random.default_rng(0), n_boot=400)
+    assert picks.shape == (400, 6)
+    # Stratum 0 is episodes 0-2, stratum 1 episode 3, stratum 2 episodes 4-5.
+    assert set(np.unique(picks[:, :3])) == {0, 1, 2} and np.all(picks[:, 3] == 3)
+    assert set(np.unique(picks[:, 4:])) == {4, 5}
+    scores = np.random.default_rng(1).normal(50, 5, size=(4, 6))
+    by_map = strata_mean_ci(list(scores), np.random.default_rng(2))
+    assert by_map == mean_ci(scores, np.random.default_rng(2))
+    with pytest.raises(ValueError, match="one or more episodes"):
+        stratified_picks([3, 0], np.random.default_rng(0))

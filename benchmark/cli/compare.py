@@ -32,18 +32,16 @@ def compare_runs(
     datasets, dataset manifests or protocols, share no episode, or a record fails its checks."""
     import json
 
-    import numpy as np
-
-    from benchmark.scoring.compare import SEED, CompareError, compare
+    from benchmark.scoring.compare import CompareError, compare
 
     try:
-        result = compare(a, b, np.random.default_rng(SEED))
+        result = compare(a, b)
     except CompareError as exc:
         raise fail(str(exc)) from None
     _print(result)
     if json_path is not None:
         json_path.parent.mkdir(parents=True, exist_ok=True)
-        text = json.dumps(result.to_json(SEED), indent=1) + "\n"
+        text = json.dumps(result.to_json(), indent=1) + "\n"
         json_path.write_text(text, encoding="utf-8")
         stdout.print(f"comparison written to {json_path}", highlight=False)
 

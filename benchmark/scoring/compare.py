@@ -13,15 +13,17 @@ Per condition and over all shared episodes, every metric ``score`` reports: the 
 B, the paired difference A - B with its stratified bootstrap interval (strata: maps, each
 resampled with as many episodes as it shares, so a partial run's unequal maps keep their weight),
 and the share of episodes where A is strictly better. A failed episode scores as one that never
-finished, as in ``score``. Every interval draws from a generator derived from the one passed in
-and the condition's and metric's names, so an interval does not depend on which other conditions
-are compared; :data:`SEED` is the seed the command passes.
+finished, as in ``score``. Every interval draws from a generator seeded by the group's episodes
+(their keys and the dataset: :mod:`benchmark.scoring.draws`), laid out map by map in the
+dataset's order as ``score`` lays them out, so a comparison of two complete records gives, per
+condition, exactly the interval ``score`` gives their difference, and the interval does not
+depend on which other conditions or episodes are compared, nor on the order they were recorded.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import zlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,17 +43,16 @@ from benchmark.harness.records import (
 )
 from benchmark.harness.run_plan import line_key, select_keys
 from benchmark.harness.verify import RecordCheck
+from benchmark.scoring.draws import DRAWS_VERSION, episodes_rng
 from benchmark.scoring.scores import METRICS, as_scored
-from benchmark.scoring.stats import N_BOOTSTRAP, Estimate, bootstrap_means
+from benchmark.scoring.stats import N_BOOTSTRAP, Estimate, strata_mean_ci
 from benchmark.scoring.trust import metric_problems
 
-COMPARE_VERSION = 1
-SEED = 20261216
-"""The seed ``mre-bench compare`` draws every interval from: the same records, the same output."""
+COMPARE_VERSION = 2
+"""2: intervals drawn from the episodes compared (1: from a fixed seed and the names)."""
 ALPHA = 0.05
 OVERALL = "overall"
-"""The label of the group of all shared episodes (a condition named so would share the label,
-never the generator: see :func:`_group_rng`)."""
+"""The label of the group of all shared episodes."""
 
 
 class CompareError(Exception):
@@ -115,11 +116,12 @@ class Comparison:
     groups: list[GroupComparison]
     """Each condition with shared episodes, in the dataset's order, then :data:`OVERALL`."""
 
-    def to_json(self, seed: int) -> dict[str, Any]:
-        """Everything, as plain JSON values; ``seed`` is the one the generator was made from."""
+    def to_json(self) -> dict[str, Any]:
+        """Everything, as plain JSON values."""
         return {
             "compare_version": COMPARE_VERSION,
-            "seed": seed,
+            "draws": f"seeded by each group's episode keys and the dataset (draws version "
+                     f"{DRAWS_VERSION})",
             "alpha": ALPHA,
             "n_bootstrap": N_BOOTSTRAP,
             "difference": "A - B",
@@ -242,27 +244,12 @@ def _read_pair(a: Path, b: Path) -> tuple[_Record, _Record, Dataset]:
 # ------------------------------------------------------------------------------ comparing
 
 
-def _group_rng(base: int, metric: str, condition: str | None) -> np.random.Generator:
-    words = [base, zlib.crc32(metric.encode())]
-    if condition is not None:
-        words.append(zlib.crc32(condition.encode()))
-    return np.random.default_rng(words)
-
-
-def _stratified(d_by_map: list[np.ndarray], rng: np.random.Generator) -> Estimate:
-    """The mean of the differences and its stratified percentile bootstrap interval, strata of
-    any sizes: each map resampled on its own (``stats.bootstrap_means``), weighted by its size."""
-    n = sum(len(d) for d in d_by_map)
-    boots = sum(len(d) * bootstrap_means(d[None, :], rng) for d in d_by_map) / n
-    low, high = np.quantile(boots, [ALPHA / 2, 1 - ALPHA / 2])
-    mean = float(np.concatenate(d_by_map).mean())
-    return Estimate(mean, float(low), float(high))
-
-
 def _compare_group(
-    condition: str | None, pairs: list[tuple[EpisodeLine, EpisodeLine]], t_max: int, base: int
-) -> GroupComparison:
-    """One group of shared episodes (a condition's, or every one for ``condition=None``)."""
+    condition: str | None, pairs: list[tuple[EpisodeLine, EpisodeLine]], t_max: int,
+    rng_of: Callable[[list[tuple[EpisodeLine, EpisodeLine]]], np.random.Generator],
+) -> GroupComparison:  # fmt: skip
+    """One group of shared episodes (a condition's, or every one for ``condition=None``), the
+    pairs in canonical order; ``rng_of`` gives the generator of the group's episodes."""
     by_map: dict[tuple[str, int], list[tuple[EpisodeLine, EpisodeLine]]] = {}
     for la, lb in pairs:
         by_map.setdefault((la.split, la.map), []).append((la, lb))
@@ -276,8 +263,8 @@ def _compare_group(
             MetricComparison(
                 metric=name, higher_is_better=up, mean_a=float(np.concatenate(va).mean()),
                 mean_b=float(np.concatenate(vb).mean()),
-                difference=_stratified([x - y for x, y in zip(va, vb, strict=True)],
-                                       _group_rng(base, name, condition)),
+                difference=strata_mean_ci([x - y for x, y in zip(va, vb, strict=True)],
+                                          rng_of(pairs), ALPHA),
                 a_better=float(better.mean()), tied=float((d == 0).mean()),
             )
         )  # fmt: skip
@@ -291,12 +278,12 @@ def _compare_group(
     )
 
 
-def compare(a: Path, b: Path, rng: np.random.Generator) -> Comparison:
+def compare(a: Path, b: Path) -> Comparison:
     """Compare run folder ``a`` with run folder ``b`` over their shared episodes (A - B).
 
     Raises CompareError, naming both folders, when either is not a run folder or fails a check,
     when they name different datasets, dataset manifests or protocol versions, or when they share
-    no episode. ``rng`` gives one seed, from which every interval's generator is derived."""
+    no episode. Every interval's generator comes from the episodes it resamples."""
     ra, rb, ds = _read_pair(a, b)
     in_b = {line.key: line for line in rb.lines}
     pairs = [(line, in_b[line.key]) for line in ra.lines if line.key in in_b]
@@ -307,15 +294,22 @@ def compare(a: Path, b: Path, rng: np.random.Generator) -> Comparison:
             f"no shared episodes (A: {sa.recorded} episodes of split {sa.split}, B: "
             f"{sb.recorded} of split {sb.split})",
         )  # fmt: skip
-    base = int(rng.integers(0, 2**32))
+    # The dataset's order (map, condition, start, replicate), whatever order A recorded in.
+    order = {line_key(ds, k): i for i, k in enumerate(ds.episode_keys(pairs[0][0].split))}
+    pairs.sort(key=lambda p: order[p[0].key])
+    digest = ra.provenance.dataset.manifest_sha256
+
+    def rng_of(group: list[tuple[EpisodeLine, EpisodeLine]]) -> np.random.Generator:
+        return episodes_rng(ds.id, digest, [la.key for la, _ in group])
+
     t_max = ds.rules.t_max
     groups = []
     for cond in ds.conditions:
         mine = [p for p in pairs if p[0].condition == cond.name]
         if mine:
-            groups.append(_compare_group(cond.name, mine, t_max, base))
-    groups.append(_compare_group(None, pairs, t_max, base))
+            groups.append(_compare_group(cond.name, mine, t_max, rng_of))
+    groups.append(_compare_group(None, pairs, t_max, rng_of))
     return Comparison(
-        a=ra.side, b=rb.side, dataset=ds.id, manifest_sha256=ra.provenance.dataset.manifest_sha256,
+        a=ra.side, b=rb.side, dataset=ds.id, manifest_sha256=digest,
         protocol_version=ra.provenance.protocol_version, shared=len(pairs), groups=groups,
     )  # fmt: skip

@@ -3,16 +3,17 @@
 Only complete records of the full protocol of a frozen dataset, that pass every check of
 ``trust`` (code digest, names, metrics recomputed from trajectories), are scored; anything else
 is refused with every reason listed. Scores are per submission, dataset and condition: the mean of
-each metric with its stratified bootstrap interval (seeded per submission, condition and
-metric, so the same records always give the same numbers), and the paired difference to the
-reference method (Nearest Frontier) over identical episodes. A method's several training runs
-(``run_groups``) are scored together, with the runs' variation in every interval (``seeds``).
+each metric with its stratified bootstrap interval, and the paired difference to the reference
+method (Nearest Frontier) over identical episodes. Every interval of a condition draws from the
+generator of its episodes (``draws``: their keys and the dataset, nothing else), so the same
+records always give the same numbers and identical episodes give identical intervals, whoever
+played them. A method's several training runs (``run_groups``) are scored together, with the
+runs' variation in every interval (``seeds``: a t component over the runs).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import zlib
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -23,10 +24,12 @@ from benchmark.dataset import DatasetError
 from benchmark.harness.records import EPISODES_FILE, PROVENANCE_FILE, EpisodeLine, RecordError
 from benchmark.harness.runner import default_options
 from benchmark.harness.verify import RecordCheck, inspect_record
+from benchmark.scoring.coverage_curves import COVERAGE_POINTS as COVERAGE_POINTS
+from benchmark.scoring.coverage_curves import coverage_curve
+from benchmark.scoring.draws import episodes_rng
 from benchmark.scoring.run_groups import RunGroup, group_runs, training_run_problems
 from benchmark.scoring.score_models import (
     ConditionScores,
-    CoverageCurve,
     Entry,
     Interval,
     MetricScore,
@@ -38,23 +41,22 @@ from benchmark.scoring.score_models import (
     Scores,
 )
 from benchmark.scoring.seeds import rank_runs, runs_iqm_ci, runs_mean_ci, runs_paired
-from benchmark.scoring.stats import Estimate
+from benchmark.scoring.stats import Estimate, Fresh
 from benchmark.scoring.trust import (
     PROTOCOL_LIMITS,
     Digests,
     missing_provenance,
     record_problems,
 )
-from benchmark.sim.metrics import EpisodeMetrics, step_distances
-from benchmark.sim.trajectory import Trajectory
+from benchmark.sim.metrics import EpisodeMetrics
 from benchmark.validation import format_errors
 
 SCORES_FILE = "scores.json"
 REFERENCE = "nearest_frontier"
 RANK_METRIC = "steps"
 SEED = 20261214
-COVERAGE_POINTS = 41
-"""Team-distance grid of the coverage-against-distance curves (the thesis' figure 23)."""
+"""The scores file's ``seed`` field, kept for its readers: since draws version 1
+(``benchmark.scoring.draws``) no interval draws from it; each draws from its episodes."""
 _RECORD_FILES = (PROVENANCE_FILE, EPISODES_FILE)
 
 
@@ -104,9 +106,12 @@ def find_records(root: Path) -> list[Path]:
     return sorted({p.parent for name in _RECORD_FILES for p in root.glob(f"*/runs/*/{name}")})
 
 
-def _rng(*parts: str | int) -> np.random.Generator:
-    words = [zlib.crc32(p.encode()) if isinstance(p, str) else int(p) for p in parts]
-    return np.random.default_rng([SEED, *words])
+def condition_rng(check: RecordCheck, condition: str) -> Fresh:
+    """The generator of ``condition``'s episodes in a record (every run of a method plays the
+    same ones), new at each call: :func:`benchmark.scoring.draws.episodes_rng` of their keys."""
+    keys = [line.key for line in check.lines if line.condition == condition]
+    p = check.provenance
+    return lambda: episodes_rng(p.options.dataset, p.dataset.manifest_sha256, keys)
 
 
 def _interval(e: Estimate) -> Interval:
@@ -138,29 +143,6 @@ def _run_arrays(check: RecordCheck) -> dict[str, dict[str, np.ndarray]]:
             for name, (read, _, _) in METRICS.items()
         }
     return out
-
-
-def _coverage_curve(lines: list[EpisodeLine], max_distance: float, name: str) -> CoverageCurve:
-    """Mean coverage reached by each team distance, with a stratified bootstrap band."""
-    grid = np.linspace(0.0, max_distance, COVERAGE_POINTS)
-    curves = []
-    for line in lines:
-        traj = Trajectory.from_compact(line.trajectory.model_dump())
-        distance = np.cumsum(step_distances(traj.positions).sum(axis=1))
-        coverage = traj.known / traj.n_explorable
-        # Past the episode's end the team stops: coverage stays at its last value.
-        curves.append(np.interp(grid, distance, coverage, right=coverage[-1]))
-    stacked = np.array(curves)  # episodes x grid
-    n_maps = len({line.map for line in lines})
-    shaped = stacked.reshape(n_maps, -1, COVERAGE_POINTS)  # maps x episodes x grid
-    rng = _rng(name, "coverage")
-    picks = rng.integers(0, shaped.shape[1], size=(500, *shaped.shape[:2]))
-    boots = np.take_along_axis(shaped[None], picks[..., None], axis=2).mean(axis=(1, 2))
-    low, high = np.quantile(boots, [0.025, 0.975], axis=0)
-    return CoverageCurve(
-        distance=grid.tolist(), mean=stacked.mean(axis=0).tolist(), low=low.tolist(),
-        high=high.tolist(),
-    )  # fmt: skip
 
 
 def _refusals(check: RecordCheck) -> list[str]:
@@ -243,26 +225,27 @@ def _relative(folder: Path, root: Path) -> str:
         return folder.as_posix()
 
 
-def _metric(name: str, cond: str, metric: str, values: np.ndarray,
+def _metric(name: str, fresh: Fresh, metric: str, values: np.ndarray,
             reference: np.ndarray | None) -> MetricScore:  # fmt: skip
-    """One metric of one condition over the method's runs (``values``: runs, maps, episodes)."""
+    """One metric of one condition over the method's runs (``values``: runs, maps, episodes);
+    ``fresh`` gives the generator of the condition's episodes."""
     up = METRICS[metric][1]
     vs = None
     if reference is not None and name != REFERENCE:
-        pr = runs_paired(values, reference, _rng(name, cond, metric, 1), up)
+        pr = runs_paired(values, reference, fresh(), up)
         vs = PairedScore(
             difference=_interval(pr.difference), relative=pr.relative, won=pr.won,
             tied=pr.tied, distinguishable=pr.distinguishable,
         )  # fmt: skip
     n_runs = values.shape[0]
     return MetricScore(
-        estimate=_interval(runs_mean_ci(values, _rng(name, cond, metric))),
+        estimate=_interval(runs_mean_ci(values, fresh())),
         vs_reference=vs,
         per_map=(values[0].mean(axis=1) if n_runs == 1 else values.mean(axis=(0, 2))).tolist(),
         runs=RunScores(
             n_runs=n_runs,
             per_run=[float(run.mean()) for run in values],
-            iqm=_interval(runs_iqm_ci(values, _rng(name, cond, metric, "iqm"))),
+            iqm=_interval(runs_iqm_ci(values, fresh())),
             episodes_only=n_runs == 1,
         ),
     )
@@ -275,15 +258,16 @@ def _entry(group: RunGroup, root: Path, arrays: dict) -> Entry:
     mine = arrays[name, dataset]
     reference = arrays.get((REFERENCE, dataset))
     conditions = []
-    # Every run's lines, a map's episodes together (the coverage band's strata).
-    pooled = sorted((line for c in group.checks for line in c.lines), key=lambda line: line.map)
-    max_distance = max(line.metrics.distance for line in pooled)
+    max_distance = max(line.metrics.distance for c in group.checks for line in c.lines)
+    n_maps = len(p.options.maps)
     for cond in check.dataset.conditions:
         if cond.name not in mine:
             continue
-        lines = [line for line in pooled if line.condition == cond.name]
+        runs = [[line for line in c.lines if line.condition == cond.name] for c in group.checks]
+        lines = [line for run in runs for line in run]
+        fresh = condition_rng(check, cond.name)
         metrics = {
-            metric: _metric(name, cond.name, metric, mine[cond.name][metric],
+            metric: _metric(name, fresh, metric, mine[cond.name][metric],
                             None if reference is None else reference[cond.name][metric])
             for metric in METRICS
         }  # fmt: skip
@@ -294,7 +278,7 @@ def _entry(group: RunGroup, root: Path, arrays: dict) -> Entry:
                 episodes=len(lines),
                 failed=sum(line.error is not None for line in lines),
                 metrics=metrics,
-                coverage_by_distance=_coverage_curve(lines, max_distance, f"{name}/{cond.name}"),
+                coverage_by_distance=coverage_curve(runs, n_maps, max_distance, fresh()),
             )
         )
     last = p.sessions[-1]
@@ -315,6 +299,8 @@ def _entry(group: RunGroup, root: Path, arrays: dict) -> Entry:
 
 
 def _rankings(checks: Iterable[RecordCheck], arrays: dict) -> list[Ranking]:
+    """Per dataset and condition, the methods by mean steps; every comparison and interval
+    draws from the condition's episodes, as the entries' do."""
     by_dataset: dict[str, list[RecordCheck]] = {}
     for c in checks:
         by_dataset.setdefault(c.provenance.options.dataset, []).append(c)
@@ -324,10 +310,11 @@ def _rankings(checks: Iterable[RecordCheck], arrays: dict) -> list[Ranking]:
         names = [c.provenance.submission.name for c in group]
         for cond in group[0].dataset.conditions:
             scores = {n: arrays[n, dataset][cond.name][RANK_METRIC] for n in names}
-            ranked = rank_runs(names, scores, _rng(dataset, cond.name, "rank"), up)
+            fresh = condition_rng(group[0], cond.name)
+            ranked = rank_runs(names, scores, fresh, up)
             rows = []
             for rank, name, tied in ranked:
-                est = runs_mean_ci(scores[name], _rng(name, cond.name, RANK_METRIC))
+                est = runs_mean_ci(scores[name], fresh())
                 rows.append(RankRow(rank=rank, name=name, tied_with_previous=tied,
                                     mean=est.mean, low=est.low, high=est.high))  # fmt: skip
             rankings.append(Ranking(dataset=dataset, condition=cond.name, metric=RANK_METRIC,

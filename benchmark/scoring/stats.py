@@ -3,11 +3,15 @@
 Every interval is a stratified percentile bootstrap: each resample draws, within every map, as
 many episodes as that map has, with replacement, so a map's weight never changes. Every resample
 comes from the ``numpy.random.Generator`` passed in, so the same scores and seed always give the
-same interval. Missing episodes are never averaged away: NaN in an input is an error.
+same interval; the callers derive it from the episodes resampled (``benchmark.scoring.draws``).
+The draw is one for equal and unequal maps (:func:`stratified_picks`), so a complete record's
+(maps, episodes) array and the same episodes given map by map resample alike. Missing episodes
+are never averaged away: NaN in an input is an error.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,15 +37,31 @@ def _check(scores: np.ndarray, name: str = "scores") -> np.ndarray:
     return a
 
 
+def stratified_picks(
+    sizes: Sequence[int], rng: np.random.Generator, n_boot: int = N_BOOTSTRAP
+) -> np.ndarray:
+    """int[n_boot, episodes]: each resample's draws, as indices into the strata's episodes laid
+    end to end (stratum 0's first): within every stratum as many as it has, with replacement."""
+    n = np.asarray(sizes, dtype=np.int64)
+    if n.ndim != 1 or n.size == 0 or (n < 1).any():
+        raise ValueError(f"strata need one or more episodes each, got sizes {list(n)}")
+    first = np.repeat(np.cumsum(n) - n, n)
+    return first + rng.integers(0, np.repeat(n, n), size=(n_boot, int(n.sum())))
+
+
 def bootstrap_means(
     scores: np.ndarray, rng: np.random.Generator, n_boot: int = N_BOOTSTRAP
 ) -> np.ndarray:
     """float[n_boot]: the mean of each stratified resample of ``scores`` (maps, episodes)."""
     a = _check(scores)
-    n_maps, per_map = a.shape
-    picks = rng.integers(0, per_map, size=(n_boot, n_maps, per_map))
-    resampled = np.take_along_axis(a[None, :, :], picks, axis=2)
-    return resampled.mean(axis=(1, 2))
+    picks = stratified_picks([a.shape[1]] * a.shape[0], rng, n_boot)
+    return a.ravel()[picks].mean(axis=1)
+
+
+def percentile_interval(point: float, boots: np.ndarray, alpha: float = 0.05) -> Estimate:
+    """``point`` with the (alpha / 2, 1 - alpha / 2) quantiles of its resampled values."""
+    low, high = np.quantile(boots, [alpha / 2, 1 - alpha / 2])
+    return Estimate(float(point), float(low), float(high))
 
 
 def mean_ci(
@@ -49,9 +69,23 @@ def mean_ci(
 ) -> Estimate:
     """The mean over all episodes and its stratified bootstrap interval."""
     a = _check(scores)
-    boots = bootstrap_means(a, rng, n_boot)
-    low, high = np.quantile(boots, [alpha / 2, 1 - alpha / 2])
-    return Estimate(float(a.mean()), float(low), float(high))
+    return percentile_interval(float(a.mean()), bootstrap_means(a, rng, n_boot), alpha)
+
+
+def strata_mean_ci(
+    by_map: Sequence[np.ndarray],
+    rng: np.random.Generator,
+    alpha: float = 0.05,
+    n_boot: int = N_BOOTSTRAP,
+) -> Estimate:
+    """:func:`mean_ci` of maps of any sizes, one array of episodes per map (a partial record):
+    the mean over all episodes, each map resampled within itself. With equal maps, exactly
+    ``mean_ci`` of their (maps, episodes) array and the same generator."""
+    flat = np.concatenate([np.asarray(m, dtype=np.float64).ravel() for m in by_map])
+    if np.isnan(flat).any():
+        raise ValueError("scores hold NaN: a missing episode is never averaged away")
+    picks = stratified_picks([np.asarray(m).size for m in by_map], rng, n_boot)
+    return percentile_interval(float(flat.mean()), flat[picks].mean(axis=1), alpha)
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,10 +130,15 @@ def paired(
     )
 
 
+Fresh = Callable[[], np.random.Generator]
+"""Gives a new generator, the same every call: each comparison of a ranking draws afresh, so a
+pair's verdict does not depend on which comparisons came before it."""
+
+
 def rank_groups(
     names: list[str],
     scores: dict[str, np.ndarray],
-    rng: np.random.Generator,
+    fresh: Fresh,
     higher_is_better: bool,
     alpha: float = 0.05,
 ) -> list[tuple[int, str, bool]]:
@@ -115,6 +154,7 @@ def rank_groups(
             ranked.append((1, name, False))
             continue
         above = order[i - 1]
-        tied = not paired(scores[name], scores[above], rng, higher_is_better, alpha).distinguishable
+        pair = paired(scores[name], scores[above], fresh(), higher_is_better, alpha)
+        tied = not pair.distinguishable
         ranked.append((ranked[-1][0] if tied else i + 1, name, tied))
     return ranked
