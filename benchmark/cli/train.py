@@ -155,7 +155,7 @@ def compare_command(
     submission: Annotated[Path, typer.Argument(help="A trained DME-DRL or MAPPO submission.")],
     dataset: Annotated[str | None, typer.Option(help=DATASET_HELP)] = None,
     maps: Annotated[int, typer.Option(help="Training maps to play (16 episodes each).")] = 20,
-    seed: Annotated[int, typer.Option(help="Seed of the untrained weights and the intervals.")] = 0,
+    seed: Annotated[int, typer.Option(help="Seed of the untrained weights.")] = 0,
 ) -> None:
     """The trained actor against the same network untrained and random directions, on training
     maps, with 95% paired intervals; exits 1 if it does not beat both."""

@@ -41,5 +41,5 @@ def compare(weights: Path, dataset: str | None = None, maps: int = 20, seed: int
         CONTROLS[0]: actor_factory(untrained, distance_inputs),
         CONTROLS[1]: random_direction_factory(distance_inputs),
     }
-    return compare_factories(ds, actor_factory(trained, distance_inputs), controls, maps, seed,
+    return compare_factories(ds, actor_factory(trained, distance_inputs), controls, maps,
                              progress)  # fmt: skip

@@ -5,7 +5,8 @@ A method gives its trained policy and its controls (:data:`CONTROLS`: the same a
 with untrained weights drawn from a seed, and a uniform random choice among the allowed
 directions from the robot's own generator). Each plays the same training-split episodes (frozen
 maps and failure schedules); the differences in steps and distance are paired per episode, with
-95% stratified bootstrap intervals.
+95% stratified bootstrap intervals, each drawn from the generator of the episodes it resamples
+(``benchmark.scoring.draws``), as ``score`` draws.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ import numpy as np
 
 from benchmark.api.policy import PolicyFactory
 from benchmark.dataset import Dataset
+from benchmark.harness.run_plan import line_key
+from benchmark.scoring.draws import episodes_rng
 from benchmark.scoring.stats import Estimate, Paired, mean_ci, paired
 from benchmark.sim.episode import run_episode
 from benchmark.sim.metrics import episode_metrics
@@ -52,7 +55,7 @@ class Report:
 
 
 def compare_factories(ds: Dataset, trained: PolicyFactory, controls: dict[str, PolicyFactory],
-                      maps: int = 20, seed: int = 0,
+                      maps: int = 20,
                       progress: Callable[[int, int], None] | None = None) -> Report:  # fmt: skip
     """Play ``maps`` training maps of ``ds``, spread over the split, with every condition, start
     and the first frozen replicate, by the trained policy and each control, and compare."""
@@ -78,16 +81,20 @@ def compare_factories(ds: Dataset, trained: PolicyFactory, controls: dict[str, P
               for name, v in steps.items()}  # fmt: skip
     dist = {name: np.array(v, dtype=np.float64).reshape(len(chosen), -1)
             for name, v in distance.items()}  # fmt: skip
-    rng = np.random.default_rng(seed)
+    episodes = [line_key(ds, k) for k in keys]
+
+    def rng() -> np.random.Generator:
+        return episodes_rng(ds.id, ds.manifest_sha256(), episodes)
+
     comparisons = [
         Comparison(
             control,
-            mean_ci(by_map[control], rng),
-            mean_ci(dist[control], rng),
-            paired(by_map["trained"], by_map[control], rng, higher_is_better=False),
-            paired(dist["trained"], dist[control], rng, higher_is_better=False),
+            mean_ci(by_map[control], rng()),
+            mean_ci(dist[control], rng()),
+            paired(by_map["trained"], by_map[control], rng(), higher_is_better=False),
+            paired(dist["trained"], dist[control], rng(), higher_is_better=False),
         )
         for control in controls
     ]
-    return Report(len(chosen), len(keys), mean_ci(by_map["trained"], rng),
-                  mean_ci(dist["trained"], rng), comparisons)  # fmt: skip
+    return Report(len(chosen), len(keys), mean_ci(by_map["trained"], rng()),
+                  mean_ci(dist["trained"], rng()), comparisons)  # fmt: skip

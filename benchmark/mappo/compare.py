@@ -36,4 +36,4 @@ def compare(weights: Path, dataset: str | None = None, maps: int = 20, seed: int
         CONTROLS[0]: play(untrained_actor(meta, seed)),
         CONTROLS[1]: random_direction_factory(trained),
     }
-    return compare_factories(ds, play(trained), controls, maps, seed, progress)
+    return compare_factories(ds, play(trained), controls, maps, progress)
