@@ -18,7 +18,8 @@ from pydantic import ValidationError
 
 from benchmark.dataset import SPECS, DatasetError, load_dataset
 from benchmark.harness.records import RecordError, read_episodes
-from benchmark.scoring.letters import Pair, compact_letters, distinguishable_pairs, pair_rng
+from benchmark.scoring.draws import full_protocol_rng
+from benchmark.scoring.letters import Pair, compact_letters, distinguishable_pairs
 from benchmark.scoring.scores import METRICS, Entry, Ranking, Scores
 
 Arrays = dict[str, np.ndarray]
@@ -105,8 +106,12 @@ def ranking_letters(
         steps = {n: a[ranking.condition] for n, a in found.items() if a is not None}
         up = METRICS[ranking.metric][1]
 
+        split = next(e.split for e in scores.entries
+                     if e.dataset == ranking.dataset and e.name == names[0])  # fmt: skip
+
         def rng(a: str, b: str) -> np.random.Generator:
-            return pair_rng(scores.seed, ranking.dataset, ranking.condition, a, b)
+            # The condition's episodes, drawn as `score` draws them: one pair, one verdict.
+            return full_protocol_rng(ranking.dataset, split, [ranking.condition])
 
         return Letters(compact_letters(names, distinguishable_pairs(steps, rng, up)), True)
     return Letters(compact_letters(names, _adjacent(ranking)), False)
