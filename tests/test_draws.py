@@ -11,7 +11,13 @@ from shared_inputs import baseline_records
 from training_run_records import NAME, relabel, seeded_code
 
 from benchmark.dataset import load_dataset
-from benchmark.scoring.draws import condition_keys, dataset_rng, episodes_rng, episodes_seed
+from benchmark.scoring.draws import (
+    condition_keys,
+    dataset_rng,
+    episodes_rng,
+    episodes_seed,
+    full_protocol_rng,
+)
 from benchmark.scoring.scores import score
 
 KEYS = [("test", 0, "comm-0", "top-left", 0), ("test", 0, "comm-0", "top-left", 1),
@@ -39,6 +45,8 @@ def test_a_full_protocol_condition_s_keys_are_the_ones_a_record_holds() -> None:
     ds_draw = dataset_rng(ds, "test", ["comm-0"]).integers(0, 1 << 30, 4)
     by_keys = episodes_rng(ds.id, ds.manifest_sha256(), keys).integers(0, 1 << 30, 4)
     assert ds_draw.tolist() == by_keys.tolist()
+    by_id = full_protocol_rng("usar-v1", "test", ["comm-0"]).integers(0, 1 << 30, 4)
+    assert by_id.tolist() == by_keys.tolist()
 
 
 @pytest.mark.slow  # scores two 480-episode records and a copy: about 10 s

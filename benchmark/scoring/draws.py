@@ -14,13 +14,14 @@ same episodes.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from benchmark.dataset import Dataset
+from benchmark.dataset import Dataset, load_dataset
 from benchmark.harness.run_plan import line_key
 
 Key = tuple[str, int, str, str, int]
@@ -57,3 +58,17 @@ def dataset_rng(ds: Dataset, split: str, conditions: Iterable[str]) -> np.random
     """The generator of a full-protocol resampling of ``conditions`` on ``split`` (one
     condition's scores, or several pooled): :func:`episodes_rng` of their keys."""
     return episodes_rng(ds.id, ds.manifest_sha256(), condition_keys(ds, split, conditions))
+
+
+@functools.lru_cache(maxsize=256)
+def _full_protocol_seed(dataset: str, split: str, conditions: tuple[str, ...]) -> int:
+    ds = load_dataset(dataset)
+    return episodes_seed(ds.id, ds.manifest_sha256(), condition_keys(ds, split, conditions))
+
+
+def full_protocol_rng(dataset: str, split: str, conditions: Iterable[str]) -> np.random.Generator:
+    """:func:`dataset_rng` by the dataset's id, for code that holds a scored entry (always a
+    full-protocol record) rather than its records: the leaderboard's views draw with it, so the
+    same episodes resample there as in ``score``. Raises ``DatasetError`` if the dataset is not
+    available."""
+    return np.random.default_rng(_full_protocol_seed(dataset, split, tuple(conditions)))
