@@ -6,7 +6,7 @@ advertised tracks with a test split of their own (usar-v1, floorplan-v1, large-v
 dataset a learned method was scored on. A cell holds the method's mean steps over the whole track
 (every episode of every condition) with its 95 % interval, its paired difference to the reference
 over the same episodes with the interval the scores use for differences
-(:func:`benchmark.scoring.seeds.runs_paired`: a method's training runs resampled too), the
+(:func:`benchmark.scoring.seeds.runs_paired`: its training runs' t component too), the
 difference relative to the reference's mean, and the split the weights it played there learned
 from (``Entry.trained_on``), marked as the track's own (``usar-v1`` <- ``usar-v2/train``: the
 same family of datasets, :func:`family`) or a transfer (``large-v1`` <- ``floorplan-v2/train``).
@@ -37,9 +37,11 @@ from benchmark.leaderboard.letters_view import Arrays
 from benchmark.leaderboard.overview import MARKS, track_order
 from benchmark.leaderboard.tables import runs_text
 from benchmark.leaderboard.text import interval_text, method_page, training_kind
+from benchmark.scoring.draws import full_protocol_rng
 from benchmark.scoring.letters import pair_rng
 from benchmark.scoring.scores import RANK_METRIC, Entry, Interval, Scores
 from benchmark.scoring.seeds import runs_mean_ci, runs_paired
+from benchmark.scoring.stats import Fresh
 
 GENERALISATION_CSV = f"{CSV}/generalisation.csv"
 NO_SPREAD = "1 episode per condition and map, 1 run: nothing to resample"
@@ -87,15 +89,17 @@ class TrackScore:
 
 def track_score(
     steps: np.ndarray, reference: np.ndarray | None, seed: int, track: str, name: str,
-    reference_name: str,
+    reference_name: str, fresh: Fresh | None = None,
 ) -> TrackScore:  # fmt: skip
-    """From (runs, strata, episodes) steps; each interval's generator is seeded by the scores'
-    seed, ``"generalisation"``, the track and the names."""
-    est = runs_mean_ci(steps, pair_rng(seed, "generalisation", track, name))
+    """From (runs, strata, episodes) steps; each interval's generator is ``fresh()``, the
+    episodes' own (:func:`benchmark.scoring.draws.full_protocol_rng`), or without it one seeded
+    by the scores' seed, ``"generalisation"``, the track and the names."""
+    rng = fresh() if fresh else pair_rng(seed, "generalisation", track, name)
+    est = runs_mean_ci(steps, rng)
     mean = Interval(mean=est.mean, low=est.low, high=est.high)
     if reference is None or name == reference_name:
         return TrackScore(mean, None, None, True, steps.shape[0] > 1 or steps.shape[2] > 1)
-    rng = pair_rng(seed, "generalisation", track, name, reference_name)
+    rng = fresh() if fresh else pair_rng(seed, "generalisation", track, name, reference_name)
     pr = runs_paired(steps, reference, rng, higher_is_better=False)
     d = pr.difference
     diff = Interval(mean=d.mean, low=d.low, high=d.high)
@@ -139,7 +143,11 @@ def score_of(entry: Entry, reference: Entry | None, arrays: dict[tuple[str, str]
     if mine is None or (reference is not None and (ref is None or ref.shape[1:] != mine.shape[1:])):
         return approximate_score(entry, reference)
     name = reference.name if reference else ""
-    return track_score(mine, ref, seed, entry.dataset, entry.name, name)
+
+    def fresh() -> np.random.Generator:  # the track's episodes, as `score` would draw them
+        return full_protocol_rng(entry.dataset, entry.split, conditions)
+
+    return track_score(mine, ref, seed, entry.dataset, entry.name, name, fresh)
 
 
 # ---------------------------------------------------------------------------------- the view
