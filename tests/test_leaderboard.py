@@ -595,10 +595,14 @@ def test_claims_are_measured_from_the_scores(scores: Scores, inputs: tuple[Path,
     walk = next(e for e in renamed if e.name == "dme_drl")
     vs = walk.conditions[0].metrics["steps"].vs_reference
     assert f"{100 * vs.relative:+.1f} %" in claim.group(0)
-    assert f"{abs(100 * vs.relative):.0f} % behind nearest_frontier" in claim.group(0)
+    # Random walk is far behind: the thesis' direction, its interval excluding 0.
+    assert 'data-state="confirmed"' in claim.group(0) and "more steps than nearest_frontier" in text
     assert "No answer: no scored record of dme_drl on floorplan-v1" in text
     rows = list(csv.DictReader((site / "csv" / "claims.csv").open(encoding="utf-8")))
     assert [r["condition"] for r in rows] == ["comm-100", "comm-80", "comm-50", "comm-0"]
+    assert {r["state"] for r in rows} == {"confirmed"}
+    assert rows[0]["condition_words"].endswith("communication always works (every exchange in "
+                                               "range succeeds)")  # fmt: skip
     words = unescape(claim.group(0))
     assert "dme_drl's answer is one training run: the intervals cover the episodes'" in words
     # With several runs, the panel says over how many and which seeds.

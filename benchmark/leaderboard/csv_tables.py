@@ -94,15 +94,17 @@ def overview_csv(view: Overview) -> CsvTable:
 
 
 def claims_csv(views: Sequence[ClaimView]) -> CsvTable:
-    header = ["claim", "method", "dataset", "condition", "claimed_relative", "diff_steps_mean",
-              "diff_steps_low", "diff_steps_high", "relative", "answer", "agrees"]  # fmt: skip
+    header = ["claim", "method", "dataset", "condition", "condition_words", "claimed_relative",
+              "diff_steps_mean", "diff_steps_low", "diff_steps_high", "relative", "relative_low",
+              "relative_high", "state", "answer"]  # fmt: skip
     rows: list[list[Cell]] = []
     for v in views:
         c = v.claim
         for r in v.rows:
             d = r.interval
-            rows.append([c.id, c.method, c.dataset, r.condition, c.claimed, d.mean, d.low, d.high,
-                         r.relative_value, r.answer, str(r.agrees).lower()])  # fmt: skip
+            rows.append([c.id, c.method, c.dataset, r.condition, r.words, c.claimed, d.mean,
+                         d.low, d.high, r.relative_value, r.relative_low, r.relative_high, r.state,
+                         r.answer])  # fmt: skip
     return CsvTable(f"{CSV}/claims.csv", header, rows)
 
 

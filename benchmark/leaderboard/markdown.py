@@ -1,7 +1,8 @@
 """A minimal Markdown renderer for the project's own documents (``docs/protocol.md``).
 
 It knows what those documents use and nothing more: ATX headings, paragraphs, ``-`` lists
-(items continued on indented lines), pipe tables (a ``|`` inside a code span stays in its cell),
+(items continued on indented lines), one-line HTML comments (left out), pipe tables (a ``|``
+inside a code span stays in its cell),
 fenced code blocks, and inline code, bold, italics, links and images. Every character of the
 source is HTML-escaped first, so the output is safe whatever the text holds; links are made only
 for http(s) addresses and in-page anchors, anything else is kept as its text; an image only where
@@ -24,6 +25,8 @@ _BOLD = re.compile(r"\*\*(.+?)\*\*")
 _EM = re.compile(r"(?<![\w*])\*(?!\s)(.+?)(?<!\s)\*(?![\w*])")
 _LINK = re.compile(r"\[([^\]]+)\]\(([^)\s]+)\)")
 _IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)\s]+)\)")
+_COMMENT = re.compile(r"^\s*<!--.*-->\s*$")
+"""A line that is one HTML comment (the generated claims' markers): not shown."""
 
 Images = Callable[[str], str | None]
 """An image's source as written -> the site path it was copied to (None: not shown)."""
@@ -123,7 +126,7 @@ def render(
     title, i = _title(lines) if drop_title else ("", 0)
     while i < len(lines):
         line = lines[i]
-        if not line.strip():
+        if not line.strip() or _COMMENT.match(line):
             i += 1
             continue
         m = _HEADING.match(line)
@@ -217,6 +220,8 @@ def _paragraph(lines: list[str], i: int, images: Images | None = None) -> tuple[
             _HEADING.match(lines[i]) or _ITEM.match(lines[i]) or lines[i].startswith("```")
         )
         if para and (starts_block or lines[i].lstrip().startswith("|")):
+            break
+        if _COMMENT.match(lines[i]):
             break
         para.append(lines[i].strip())
         i += 1

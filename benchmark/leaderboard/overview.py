@@ -15,6 +15,7 @@ import numpy as np
 
 from benchmark.dataset import SPECS
 from benchmark.dataset.bundled import SHARES_TEST_OF
+from benchmark.leaderboard.conditions_text import ConditionWords, condition_words
 from benchmark.leaderboard.letters_view import Letters
 from benchmark.leaderboard.plots import condition
 from benchmark.leaderboard.text import entry_trained, interval_text, method_page
@@ -107,6 +108,8 @@ class Overview:
     anchor: str
     conditions: list[tuple[str, float]]
     rows: list[OverviewRow] = field(default_factory=list)
+    words: list[ConditionWords] = field(default_factory=list)
+    """What each condition is, in the order of :attr:`conditions`."""
     exact_letters: bool = True
     winners: list[tuple[str, list[str]]] = field(default_factory=list)
     """(condition, the methods with letter ``a`` there: the best and those not told from it)."""
@@ -144,9 +147,8 @@ def overview(
     for rk in rankings:
         conds = [condition(e, rk.condition) for (n, d), e in entries.items() if d == track]
         p_comm.append(next((c.p_comm for c in conds if c is not None), float("nan")))
-    view = Overview(
-        track, anchor, [(rk.condition, p) for rk, p in zip(rankings, p_comm, strict=True)]
-    )
+    pairs = [(rk.condition, p) for rk, p in zip(rankings, p_comm, strict=True)]
+    view = Overview(track, anchor, pairs, words=[condition_words(track, *cp) for cp in pairs])
     view.exact_letters = all(letters[track, rk.condition].exact for rk in rankings)
     for position, i in enumerate(order, start=1):
         name = names[i]

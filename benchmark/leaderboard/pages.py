@@ -16,6 +16,8 @@ from benchmark import PACKAGE_ROOT
 from benchmark.dataset import SPECS
 from benchmark.leaderboard import markdown
 from benchmark.leaderboard.claims import ClaimView
+from benchmark.leaderboard.claims_text import claim_sentences
+from benchmark.leaderboard.conditions_text import condition_words
 from benchmark.leaderboard.csv_tables import CSV
 from benchmark.leaderboard.figures import FigureView
 from benchmark.leaderboard.generalisation import GENERALISATION_CSV, Generalisation
@@ -83,6 +85,9 @@ class ConditionView:
     p_comm: float
     episodes: int
     failed: int
+    short: str = ""
+    words: str = ""
+    """What the condition is (:mod:`benchmark.leaderboard.conditions_text`)."""
 
 
 @dataclass
@@ -135,8 +140,9 @@ def _metric_cell(cond: ConditionScores, metric: str) -> MetricCell | None:
 
 def entry_view(entry: Entry, scores: Scores) -> EntryView:
     """What a method's page shows of one entry, its figures and replays still to be added."""
-    conditions = [ConditionView(c.condition, c.p_comm, c.episodes, c.failed)
-                  for c in entry.conditions]  # fmt: skip
+    said = [condition_words(entry.dataset, c.condition, c.p_comm) for c in entry.conditions]
+    conditions = [ConditionView(c.condition, c.p_comm, c.episodes, c.failed, w.short, w.long)
+                  for c, w in zip(entry.conditions, said, strict=True)]  # fmt: skip
     names = list(dict.fromkeys(m for c in entry.conditions for m in c.metrics))
     metrics = [
         MetricRow(name, scores.metrics.get(name, ""),
@@ -192,7 +198,8 @@ def _environment() -> Environment:
         keep_trailing_newline=True,
     )
     env.globals.update(COLUMNS=COLUMNS, sorted_page=sorted_page, method_page=method_page, slug=slug,
-                       training_kind=training_kind, KIND_TEXT=KIND_TEXT)  # fmt: skip
+                       training_kind=training_kind, KIND_TEXT=KIND_TEXT,
+                       claim_sentences=claim_sentences)  # fmt: skip
     return env
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.axes import Axes
 
+from benchmark.leaderboard.conditions_text import condition_words
 from benchmark.leaderboard.plot_style import (
     _CONDITION_LINESTYLES,
     _MARKERS,
@@ -106,9 +107,17 @@ def _run_points(
     return max(ys)
 
 
-def _condition_ticks(ax: Axes, conditions: Sequence[tuple[str, float]]) -> None:
+def words(entries: Sequence[Entry], name: str, p_comm: float) -> str:
+    """A condition's few words (:mod:`benchmark.leaderboard.conditions_text`), for a tick."""
+    dataset = entries[0].dataset if entries else ""
+    return condition_words(dataset, name, p_comm).short
+
+
+def _condition_ticks(
+    ax: Axes, conditions: Sequence[tuple[str, float]], entries: Sequence[Entry]
+) -> None:
     ax.set_xticks(range(len(conditions)))
-    ax.set_xticklabels([f"{name}\np_comm {p:g}" for name, p in conditions])
+    ax.set_xticklabels([f"{name}\n{words(entries, name, p)}" for name, p in conditions])
     ax.set_xlim(-0.5, len(conditions) - 0.5)
     ax.tick_params(axis="x", length=0)
 
@@ -150,13 +159,13 @@ def metric_bars(
                         elinewidth=0.9, capsize=2.0, capthick=0.9,
                     )  # fmt: skip
                 top = max(top, _run_points(ax, entry, metric, at, width, scale))
-            _condition_ticks(ax, conditions)
+            _condition_ticks(ax, conditions, entries)
             better = (directions or {}).get(metric)
             ylabel = METRIC_LABELS.get(metric, metric)
             ax.set_ylabel(ylabel)
             ax.set_title(f"{ylabel}{f' ({better} is better)' if better else ''}", loc="left")
             ax.set_ylim(0, top * 1.08 if top > 0 else 1.0)  # room above the tallest bar
-        axes[-1].set_xlabel("condition (p_comm: probability that an exchange fails)")
+        axes[-1].set_xlabel("condition (share of exchanges that succeed; failed scans and moves)")
         if entries:
             fig.legend(
                 handles=_method_handles(entries, styles), loc="outside lower center",
@@ -196,7 +205,7 @@ def coverage_by_distance(
                     x, 100 * np.array(curve.mean), color=style.colour,
                     linestyle=style.linestyle, linewidth=1.4, label=label(entry.name),
                 )  # fmt: skip
-            ax.set_title(f"{cond_name} (p_comm {p_comm:g})")
+            ax.set_title(f"{cond_name}\n{words(entries, cond_name, p_comm)}", fontsize=7.5)
             ax.set_ylim(0, 101)
             ax.set_xlim(left=0)
             ax.grid(True, axis="both")
@@ -275,9 +284,10 @@ def _degradation_panel(
     ax.axhline(1.0, color="#888888", linewidth=0.8, linestyle=":", zorder=0)
     ax.set_title(METRIC_LABELS.get(metric, metric).replace(" (%)", ""))
     ax.set_xticks(range(len(conditions)))
-    ax.set_xticklabels([f"{name}\n{p:g}" for name, p in conditions], fontsize=6.5)
+    ax.set_xticklabels([f"{name}\n{words(entries, name, p)}".replace(", ", "\n")
+                        for name, p in conditions], fontsize=6.5)  # fmt: skip
     ax.set_xlim(-0.3, len(conditions) - 0.7)
-    xlabel = "condition, p_comm"
+    xlabel = "condition"
     if left_out:
         xlabel += f"\nnot shown (0 at {base_name}): " + ", ".join(left_out)
     ax.set_xlabel(xlabel, fontsize=7, parse_math=False)
@@ -304,7 +314,7 @@ def method_coverage(entry: Entry, style: MethodStyle, path: Path) -> tuple[float
             ax.plot(
                 x, 100 * np.array(curve.mean), color=style.colour,
                 linestyle=_CONDITION_LINESTYLES[k % len(_CONDITION_LINESTYLES)], linewidth=1.4,
-                label=f"{cond.condition} (p_comm {cond.p_comm:g})",
+                label=f"{cond.condition} ({words([entry], cond.condition, cond.p_comm)})",
             )  # fmt: skip
         ax.set_xlabel("team distance")
         ax.set_ylabel("coverage (%)")
@@ -333,7 +343,7 @@ def method_per_map(
                 xs, per_map, linestyle="none", marker=_MARKERS[k % len(_MARKERS)], markersize=4.5,
                 markerfacecolor=style.colour if k % 2 == 0 else "white",
                 markeredgecolor=style.colour, markeredgewidth=1.0,
-                label=f"{cond.condition} (p_comm {cond.p_comm:g})",
+                label=f"{cond.condition} ({words([entry], cond.condition, cond.p_comm)})",
             )  # fmt: skip
         top = max((max(c.metrics[metric].per_map, default=0.0) for c in entry.conditions),
                   default=0.0) * _scale(metric)  # fmt: skip
@@ -342,5 +352,5 @@ def method_per_map(
         ax.set_ylabel(f"mean {METRIC_LABELS.get(metric, metric)}")
         ax.set_ylim(0, top * 1.06 if top > 0 else 1.0)
         ax.set_title(f"{label(entry.name)}: {METRIC_LABELS.get(metric, metric)} per map")
-        fig.legend(loc="outside lower center", ncols=max(1, min(n, 3)))
+        fig.legend(loc="outside lower center", ncols=max(1, min(n, 2)))  # labels hold words
         return _save(fig, path)

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from benchmark.leaderboard.conditions_text import condition_words
 from benchmark.leaderboard.plots import condition
 from benchmark.leaderboard.text import (
     entry_trained,
@@ -106,6 +107,8 @@ class Table:
     sort_dir: str = "asc"
     csv: str = ""
     """The table's CSV file, relative to the site."""
+    words: str = ""
+    """What the condition is (:mod:`benchmark.leaderboard.conditions_text`)."""
 
     def sorted_by(self, key: str) -> Table:
         """A copy with its rows in the order a click on column ``key`` gives (best first)."""
@@ -121,7 +124,8 @@ class Table:
             return (0, sign * float(raw), row.position)
 
         return Table(self.id, self.dataset, self.condition, self.p_comm, self.episodes,
-                     sorted(self.rows, key=order), key, column.order, self.csv)  # fmt: skip
+                     sorted(self.rows, key=order), key, column.order, self.csv,
+                     self.words)  # fmt: skip
 
 
 def runs_cell(entry: Entry | None) -> Cell:
@@ -186,5 +190,6 @@ def ranking_table(
                 swatch=swatches.get(rr.name, ""), reference=rr.name == reference,
                 failed=cond.failed if cond else 0, cells=cells, trained=entry_trained(entry))
         )  # fmt: skip
+    words = condition_words(ranking.dataset, ranking.condition, p_comm).long
     return Table(f"{slug(ranking.dataset)}--{slug(ranking.condition)}", ranking.dataset,
-                 ranking.condition, p_comm, episodes, rows)  # fmt: skip
+                 ranking.condition, p_comm, episodes, rows, words=words)  # fmt: skip
