@@ -10,6 +10,7 @@ numbers (Welch-Satterthwaite gives fractional ones); infinite ones give the norm
 
 from __future__ import annotations
 
+import functools
 import math
 from statistics import NormalDist
 
@@ -34,6 +35,7 @@ def _cdf_above_half(x: float, df: float) -> float:
     return float(0.5 + x / _GRID / 3 * (f[0] + 4 * odd + 2 * even + f[-1]))
 
 
+@functools.lru_cache(maxsize=1024)  # scoring asks for the same few (p, df) thousands of times
 def t_quantile(p: float, df: float) -> float:
     """The ``p`` quantile of Student's t with ``df`` degrees of freedom (``df > 0``, possibly
     fractional; ``math.inf``: the standard normal's)."""
