@@ -596,7 +596,7 @@ def test_claims_are_measured_from_the_scores(scores: Scores, inputs: tuple[Path,
     vs = walk.conditions[0].metrics["steps"].vs_reference
     assert f"{100 * vs.relative:+.1f} %" in claim.group(0)
     # Random walk is far behind: the thesis' direction, its interval excluding 0.
-    assert 'data-state="confirmed"' in claim.group(0) and "more steps than nearest_frontier" in text
+    assert 'data-state="confirmed"' in claim.group(0) and "more steps than Nearest Frontier" in text
     assert "No answer: no scored record of dme_drl on floorplan-v1" in text
     rows = list(csv.DictReader((site / "csv" / "claims.csv").open(encoding="utf-8")))
     assert [r["condition"] for r in rows] == ["comm-100", "comm-80", "comm-50", "comm-0"]

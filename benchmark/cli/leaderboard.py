@@ -1,4 +1,5 @@
-"""``mre-bench leaderboard``: build the static leaderboard site from a scores file."""
+"""``mre-bench leaderboard``: build the static leaderboard site from a scores file; ``claims``
+prints the claims' sentences made from it, rewrites or checks the files that state them."""
 
 from __future__ import annotations
 
@@ -75,6 +76,44 @@ def build(
         raise typer.Exit(2) from None
     stdout.print(f"leaderboard written to {index.parent}; open {index}", highlight=False,
                  soft_wrap=True)  # fmt: skip
+
+
+@app.command()
+def claims(
+    scores: Annotated[
+        Path | None,
+        typer.Option(help="Scores file of `mre-bench score` (default: leaderboard/scores.json)."),
+    ] = None,
+    write: Annotated[
+        list[Path] | None,
+        typer.Option(help="Rewrite the claims block of this Markdown file (repeatable)."),
+    ] = None,
+    check: Annotated[
+        list[Path] | None,
+        typer.Option(help="Fail where this file states a claim the scores do not support."),
+    ] = None,
+) -> None:
+    """Print the claims' sentences, made from the scores; rewrite or check files that state them."""
+    from benchmark.harness.records import RecordError
+    from benchmark.leaderboard.claims import claims_of
+    from benchmark.leaderboard.claims_text import check_files, claims_markdown, update_blocks
+    from benchmark.scoring.scores import read_scores
+
+    try:
+        views = claims_of(read_scores(scores or PACKAGE_ROOT / "leaderboard" / "scores.json"))
+    except RecordError as exc:
+        err.print(styled("bold red", "error:", f" {exc}"), highlight=False, soft_wrap=True)
+        raise typer.Exit(2) from None
+    if not write and not check:
+        stdout.print(claims_markdown(views), highlight=False, soft_wrap=True, markup=False)
+    for path in write or []:
+        text = path.read_text(encoding="utf-8")
+        path.write_text(update_blocks(text, views), encoding="utf-8")
+    problems = [str(p) for p in check_files(check, views, Path.cwd())] if check else []
+    for problem in problems:
+        err.print(problem, highlight=False, soft_wrap=True, markup=False)
+    if problems:
+        raise typer.Exit(1)
 
 
 @contextlib.contextmanager

@@ -18,7 +18,7 @@ import numpy as np
 from benchmark.leaderboard.conditions_text import condition_words
 from benchmark.leaderboard.plots import condition
 from benchmark.leaderboard.text import entry_trained, interval_text, method_page
-from benchmark.scoring.scores import RANK_METRIC, Entry, Interval
+from benchmark.scoring.scores import RANK_METRIC, Entry, Interval, Scores
 
 CONFIRMED = "confirmed"
 NOT_ESTABLISHED = "not established"
@@ -171,11 +171,12 @@ def _row(claim: Claim, entry: Entry, ref: Entry | None, cond_name: str,
     rel, low, high = (diff.mean / base, diff.low / base, diff.high / base) if base else (
         float("nan"), float("nan"), float("nan"))  # fmt: skip
     state = state_of(diff.low, diff.high, claim.claimed)
+    answer = _answer(state, diff.mean, reference_label(reference))
     finite = bool(np.isfinite(rel))
     return ClaimRow(
         cond_name, condition_words(claim.dataset, cond_name, cond.p_comm if cond else None).long,
         interval_text(diff, RANK_METRIC, signed=True), pct(rel) if finite else "–",
-        f"[{pct(low)}, {pct(high)}]" if finite else "", state, _answer(state, diff.mean, reference),
+        f"[{pct(low)}, {pct(high)}]" if finite else "", state, answer,
         size_text(claim.claimed, low, high) if finite else "", diff, rel, low, high, base,
     )  # fmt: skip
 
@@ -199,3 +200,10 @@ def claim_views(entries: dict[tuple[str, str], Entry], reference: str) -> list[C
                                runs_text(entry), entry_trained(entry), reference,
                                len(entry.training_runs), entry.version))  # fmt: skip
     return views
+
+
+def claims_of(scores: Scores) -> list[ClaimView]:
+    """:func:`claim_views` of a scores file, each method's test entry where it has several."""
+    ordered = sorted(scores.entries, key=lambda e: e.split == "test")
+    entries = {(e.name, e.dataset): e for e in ordered}
+    return claim_views(entries, scores.reference)

@@ -13,6 +13,7 @@ the scores do not support:
   one of the condition the clause (or its sentence) names, to the decimals written, on the side
   written (behind / more: more steps);
 - an interval (``[+6.4 %, +14.3 %]``, ``+7.4 [+4.7, +10.5] steps``) must be the measured one;
+- an interval said to reach a figure (``reaching down to 6 %``) must hold it, unrounded;
 - a figure the clause gives to the source (``the thesis: 6 %``, ``the claimed +6.0 %``) must be
   the claimed one, and the source's setting named beside it must be the claim's own
   (:attr:`Claim.conditions` ``[0]``, never "communication failures" for the thesis' 6 %);
@@ -121,6 +122,10 @@ _REL = re.compile(rf"({_NUM}) ?%(?! ?[,\]])(?:\s+(more|fewer|behind|ahead))?")
 _REL_IV = re.compile(rf"\[({_NUM}) ?%, ?({_NUM}) ?%\]")
 _STEPS_IV = re.compile(rf"({_NUM}) \[({_NUM}), ({_NUM})\] steps")
 _VERSION = re.compile(r"\b\d+\.\d+\.\d+\b")
+_REACHES = re.compile(
+    rf"\b(?:reach\w*|includ\w*|hold\w*|down to|up to) (?:the claimed )?({_NUM}) ?%"
+)
+"""An interval said to reach a figure (``reaching down to 6 %``): it must hold it, unrounded."""
 
 
 def _sentences(text: str) -> list[str]:
@@ -262,6 +267,10 @@ def _check_numbers(clause: str, view: ClaimView, fallback: list[str]) -> tuple[l
         if not any(_close(m[1], r.interval.mean) and _close(m[2], r.interval.low)
                    and _close(m[3], r.interval.high) for r in rows):  # fmt: skip
             why.append(f"{m[0]} is not the measured difference")
+    for m in _REACHES.finditer(clause):
+        rows = _bound(m.start(), clause, view, fallback)
+        if rows and not any(r.relative_low <= float(m[1]) / 100 <= r.relative_high for r in rows):
+            why.append(f"the interval does not reach {m[1]} %")
     for m in _free(clause):
         rows = _bound(m.start(), clause, view, fallback)
         if rows is None:
@@ -297,7 +306,7 @@ def _subject(sentence: str, view: ClaimView) -> bool:
 
 
 def _check_clause(clause: str, sentence: str, views: list[ClaimView]) -> list[str]:
-    if not re.search(r"\d ?%|\] steps", clause) or re.search(r"\bruns? \d", clause):
+    if not re.search(r"\d ?%|\] steps", clause) or re.search(r"\bruns? \d", clause, flags=re.I):
         return []  # no number, or one training run's: not a claim's answer
     track = _track(clause) or _track(sentence)
     mine = [v for v in views if v.rows and _subject(sentence, v)
@@ -320,11 +329,15 @@ def _check_clause(clause: str, sentence: str, views: list[ClaimView]) -> list[st
 
 
 def check_files(paths: Iterable[Path], views: list[ClaimView], root: Path) -> list[Problem]:
-    """:func:`check_text` and :func:`stale_blocks` of each file, named relative to ``root``."""
+    """:func:`check_text` and :func:`stale_blocks` of each file, named relative to ``root``
+    where it lies under it."""
     out = []
     for path in paths:
         text = path.read_text(encoding="utf-8")
-        where = path.relative_to(root).as_posix()
+        full = path.resolve()
+        where = (
+            full.relative_to(root.resolve()).as_posix() if full.is_relative_to(root) else str(path)
+        )
         if stale_blocks(text, views):
             fix = f"`mre-bench leaderboard claims --write {where}`"
             out.append(Problem(where, BEGIN, f"the claims block is not the scores' ({fix})"))
