@@ -21,7 +21,7 @@ def shipped_runs() -> list[Path]:
     runs = []
     for manifest_path in sorted(BASELINES.glob("*/submission.toml")):
         manifest = read_manifest(manifest_path.parent)
-        for dataset, numbers in manifest.training_runs.items():
+        for dataset, numbers in (manifest.training_runs or {}).items():
             split = manifest.training_split(dataset)
             assert split is not None, f"{manifest_path}: runs for {dataset} without trained_on"
             track = split.split("/")[0]
