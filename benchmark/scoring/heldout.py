@@ -11,18 +11,19 @@ the comparison is unpaired: each resample draws the public maps and the held-out
 replacement, each set apart, and each map counts with its mean over all its episodes (every
 condition, start and replicate). Maps are the unit because a method that memorised the public
 maps is good on particular maps; resampling episodes within a map would understate the noise.
-Every resample comes from a generator seeded from :data:`SEED`, the track and the method.
+Every resample comes from a generator seeded by the maps it resamples (the datasets' identities
+and their maps: :func:`benchmark.scoring.draws.episodes_rng`), not by the method, so two methods
+with the same map means get the same intervals. :data:`SEED` stays in the file as its field.
 """
 
 from __future__ import annotations
-
-import zlib
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from benchmark.dataset.heldout_rounds import HeldoutRounds
 from benchmark.dataset.store import track_of
+from benchmark.scoring.draws import episodes_rng
 from benchmark.scoring.scores import RANK_METRIC, Entry, Interval, Refusal, Scores
 from benchmark.scoring.stats import N_BOOTSTRAP
 
@@ -100,8 +101,11 @@ def unpaired_difference(
     return Interval(mean=float(a.mean() - b.mean()), low=float(low), high=float(high))
 
 
-def _rng(*parts: str) -> np.random.Generator:
-    return np.random.default_rng([SEED, *(zlib.crc32(p.encode()) for p in parts)])
+def _maps_rng(*entries: Entry) -> np.random.Generator:
+    """The generator of a resampling of these entries' maps (each dataset's id, manifest digest
+    and map indices), whoever played them."""
+    keys = [(e.dataset, e.split, i) for e in entries for i in range(len(map_means(e)))]
+    return episodes_rng("maps", "+".join(e.dataset_manifest_sha256 for e in entries), keys)
 
 
 def _map_interval(values: np.ndarray, rng: np.random.Generator) -> Interval:
@@ -111,16 +115,15 @@ def _map_interval(values: np.ndarray, rng: np.random.Generator) -> Interval:
 
 
 def _row(entry: Entry, public: Entry | None) -> HeldoutRow:
-    track = track_of(entry.dataset)
     mine = map_means(entry)
-    heldout = _map_interval(mine, _rng(track, entry.name, "heldout"))
+    heldout = _map_interval(mine, _maps_rng(entry))
     if public is None:
         return HeldoutRow(name=entry.name, public=None, heldout=heldout, difference=None,
                           flagged=False, public_maps=0, heldout_maps=len(mine))  # fmt: skip
     theirs = map_means(public)
-    diff = unpaired_difference(mine, theirs, _rng(track, entry.name))
+    diff = unpaired_difference(mine, theirs, _maps_rng(entry, public))
     return HeldoutRow(
-        name=entry.name, public=_map_interval(theirs, _rng(track, entry.name, "public")),
+        name=entry.name, public=_map_interval(theirs, _maps_rng(public)),
         heldout=heldout, difference=diff, flagged=diff.low > 0, public_maps=len(theirs),
         heldout_maps=len(mine),
     )  # fmt: skip
