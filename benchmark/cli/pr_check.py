@@ -42,8 +42,9 @@ def pr_check_command(
         str, typer.Option(help="The branch the pull request merges into.")
     ] = "origin/main",
     repo: Annotated[
-        Path, typer.Option(help="The repository checked (default: this checkout).")
-    ] = PACKAGE_ROOT,
+        Path | None,
+        typer.Option(help="The repository checked (default: the one you are in, as for git)."),
+    ] = None,
     dataset: Annotated[
         str | None, typer.Option(help="Dataset of the conformance check (default: as check's).")
     ] = None,
@@ -63,10 +64,11 @@ def pr_check_command(
 
     n = workers or os.cpu_count() or 1
     try:
+        where = repo if repo is not None else _this_repository()
         with episode_progress(err) as progress:
             verdict = check_pull_request(
-                base, repo, dataset, log=lambda m: err.print(m, highlight=False),
-                progress=progress, workers=n, before=folder_tools,
+                base, where, dataset, log=lambda m: err.print(m, highlight=False),
+                progress=progress, workers=n, before=folder_checks,
             )  # fmt: skip
     except (PRCheckError, DatasetError, SandboxUnavailable) as exc:
         err.print(f"error: {exc}", highlight=False)
@@ -76,6 +78,60 @@ def pr_check_command(
         raise typer.Exit(2)
     if not verdict.ok:
         raise typer.Exit(1)
+
+
+def _this_repository() -> Path:
+    """The git repository holding the current directory (its top), as git finds it."""
+    from benchmark.harness.pr_scope import PRCheckError
+
+    done = subprocess.run(["git", "rev-parse", "--show-toplevel"], capture_output=True,
+                          text=True, check=False)  # fmt: skip
+    if done.returncode != 0:
+        raise PRCheckError(
+            f"not inside a git repository ({done.stderr.strip()}): run it in your clone, or "
+            "name the clone with --repo"
+        )
+    return Path(done.stdout.strip())
+
+
+def folder_checks(repo: Path, folder: Path) -> list[tuple[bool, str]]:
+    """What is checked of the folder before its code runs: :func:`folder_tools`, then
+    :func:`record_protocols`."""
+    return folder_tools(repo, folder) + record_protocols(repo / folder)
+
+
+def record_protocols(folder: Path) -> list[tuple[bool, str]]:
+    """(passed, detail) per run record under ``folder/runs``: whether ``mre-bench score`` would
+    take it as a full-protocol record made under the protocol's limits (read from its
+    provenance; a record that cannot be read is the replay's to report)."""
+    from benchmark.harness.records import PROVENANCE_FILE, RecordError
+    from benchmark.harness.run_plan import default_options
+    from benchmark.harness.verify import inspect_record
+    from benchmark.scoring.trust import PROTOCOL_LIMITS, limit_problems
+
+    found = []
+    for run in sorted(p.parent for p in folder.glob(f"runs/*/{PROVENANCE_FILE}")):
+        try:
+            check = inspect_record(run)
+        except (RecordError, OSError, ValueError):
+            continue
+        recorded = check.provenance.options
+        full = default_options(check.dataset, recorded.split)
+        # As `score` compares them: the limits are limit_problems', each training run is whole.
+        same = {name: getattr(full, name) for name in (*PROTOCOL_LIMITS, "training_run")}
+        asked = recorded.model_copy(update={"isolated": False, **same})
+        problems = limit_problems(check)
+        if asked != full:
+            problems.append(
+                f"{run / PROVENANCE_FILE}: not the full protocol (a subset of conditions, starts, "
+                "replicates, maps or a --limit); run it again without them"
+            )
+        rel = f"run record {run.relative_to(folder.parent.parent)}"
+        if problems:
+            found.extend((False, f"{rel}: {p} (`mre-bench score` refuses it)") for p in problems)
+        else:
+            found.append((True, f"{rel}: the full protocol, under the protocol's limits"))
+    return found
 
 
 def folder_tools(repo: Path, folder: Path) -> list[tuple[bool, str]]:

@@ -66,6 +66,7 @@ def episode_progress(console: Console, verb: str = "replaying") -> Iterator[Epis
         console.print(
             f"{verb} {label}: {done}/{total} episodes, {_duration(spent)}, {tail}",
             highlight=False,
+            soft_wrap=True,  # one line in a log, however narrow
         )
 
     yield line
