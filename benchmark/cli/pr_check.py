@@ -109,7 +109,7 @@ def record_protocols(folder: Path) -> list[tuple[bool, str]]:
     from benchmark.harness.verify import inspect_record
     from benchmark.scoring.trust import PROTOCOL_LIMITS, limit_problems
 
-    found = []
+    found: list[tuple[bool, str]] = []
     for run in sorted(p.parent for p in folder.glob(f"runs/*/{PROVENANCE_FILE}")):
         try:
             check = inspect_record(run)
