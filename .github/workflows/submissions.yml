@@ -2,8 +2,10 @@
 #
 # check: the one submission folder a pull request changes passes the conformance check, every
 #   run record it carries replays identically with each robot's policy in a bubblewrap sandbox,
-#   and nothing outside submissions/<name>/ changes. The same command runs locally:
-#     python -m benchmark.harness.pr_check --base origin/main
+#   and nothing outside submissions/<name>/ changes; the folder's lint, format and types and its
+#   records' protocol are checked before any of its code runs. The same command runs locally,
+#   in a clone whose working tree is the commit the pull request holds:
+#     mre-bench pr-check
 # main-tests: once `check` passes, main's own CI (.ci/run: lint, format, type check, the whole
 #   test suite) on the merge of the pull request into the base branch, so that what would turn
 #   main red after the merge (unformatted code, an import from outside benchmark.api, a record
@@ -85,10 +87,10 @@ jobs:
           pip install -e '.[dev]'
 
       - name: Check the changed submission and replay its run records in the sandbox
-        # From the checker's folder, so `benchmark` is the base branch's package, never the
-        # pull request's (which `python -m` would import from the working directory).
+        # From the checker's folder: `mre-bench` is the base branch's installed package, never
+        # the pull request's.
         working-directory: trusted
-        run: python -m benchmark.harness.pr_check --base "origin/${{ github.base_ref }}" --repo ../pr
+        run: mre-bench pr-check --base "origin/${{ github.base_ref }}" --repo ../pr
 
   main-tests:
     needs: check
