@@ -21,10 +21,10 @@ they agree, it is the episode bootstrap's own interval; between, it is wider tha
 errs on the side of covering: simulated with runs from a known distribution
 (:mod:`benchmark.scoring.coverage`, docs/statistics.md), it held the true mean 94.7 to 97.5 %
 of the time for R = 3 and 5, where the Welch-Satterthwaite alternative (one t quantile at the
-estimated degrees of freedom of the sum) fell to 92.7 % with three runs that disagree. A percentile bootstrap that
-also resamples the R runs (what this module did before) gives the run component about
-``1.96 * sqrt((R - 1) / R)`` standard errors where the t interval gives ``t(R - 1)``: for
-R = 3, 1.60 against 4.30; it held the true mean 78 % of the time there.
+estimated degrees of freedom of the sum) fell to 92.7 % with three runs that disagree. A
+percentile bootstrap that also resamples the R runs (what this module did before) gives the run
+component about ``1.96 * sqrt((R - 1) / R)`` standard errors where the t interval gives
+``t(R - 1)``: for R = 3, 1.60 against 4.30; it held the true mean 78 % of the time there.
 
 With one run, every function here gives exactly the numbers of its one-run counterpart in
 :mod:`benchmark.scoring.stats` (same generator, same draws), and the scores flag that its
