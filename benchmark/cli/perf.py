@@ -147,27 +147,36 @@ def _sandboxed_table(folder: Path, tracks: list[str], episodes: int, workers: in
     from benchmark.perf.sandboxed import episode_cost
 
     n = workers or os.cpu_count() or 1
-    table = Table(title=f"mre-bench perf --sandboxed {folder} (seconds per episode)")
-    for column in ("track", "episodes", "in process", "sandboxed", "sandboxed CPU",
-                   "sandbox start", f"on {n} workers", "full replay"):  # fmt: skip
-        table.add_column(column, justify="left" if column == "track" else "right")
+    table = Table(title=f"mre-bench perf --sandboxed {folder}: seconds per episode")
+    for column in ("track", "sample", "in process", "CPU", "sandboxed", "CPU", "start",
+                   f"{n} workers", "replay"):  # fmt: skip
+        table.add_column(column, justify="left" if column == "track" else "right", no_wrap=True)
     total = 0.0
     try:
         for track in tracks:
             c = episode_cost(folder, track.strip(), episodes, n)
             total += c.protocol_estimate
             table.add_row(
-                c.dataset, str(c.episodes), f"{c.in_process:.3f}", f"{c.sandboxed:.3f}",
-                f"{c.sandboxed_cpu:.3f}", f"{c.start:.1f}", f"{c.on_workers:.3f}",
-                f"{c.protocol_estimate / 60:.1f} min ({c.protocol} ep.)",
+                c.dataset, str(c.episodes), f"{c.in_process:.3f}", f"{c.in_process_cpu:.3f}",
+                f"{c.sandboxed:.3f}", f"{c.sandboxed_cpu:.3f}", f"{c.start:.1f}",
+                f"{c.on_workers:.3f}", f"{c.protocol_estimate / 60:.1f} min",
             )  # fmt: skip
     except (SubmissionError, DatasetError, SandboxUnavailable) as exc:
         raise fail(str(exc)) from None
     table.caption = (
-        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; the replays of "
-        f"every track: about {total / 60:.1f} min, plus the conformance check"
+        "CPU: of this process (and, sandboxed, of every sandboxed one); start: a runner's "
+        "sandboxes (once per worker and record); replay: the full protocol's on "
+        f"{n} workers, estimated. Load average {os.getloadavg()[0]:.1f} on "
+        f"{os.cpu_count()} cores; every track's replay: about {total / 60:.1f} min, plus the "
+        "conformance check"
     )
-    stdout.print(table)
+    narrow = stdout.width
+    if not stdout.is_terminal:
+        stdout.width = max(narrow, 130)  # a log or a pipe is as wide as the table
+    try:
+        stdout.print(table)
+    finally:
+        stdout.width = narrow
 
 
 def _env_table(quick: bool) -> Table:

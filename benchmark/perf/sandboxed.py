@@ -39,6 +39,8 @@ class EpisodeCost:
     """Episodes of the track's full test protocol."""
     in_process: float
     """Wall seconds per episode, the team in this process."""
+    in_process_cpu: float
+    """CPU seconds per episode of that run."""
     sandboxed: float
     """Wall seconds per episode, one isolated runner, its sandboxes already started."""
     sandboxed_cpu: float
@@ -47,8 +49,8 @@ class EpisodeCost:
     """Wall seconds the runner took to start its sandboxes (once per worker and record)."""
     workers: int
     on_workers: float
-    """Wall seconds per episode of the sample replayed on ``workers`` processes, start-up
-    included."""
+    """Wall seconds per episode of the sample replayed on ``workers`` processes at once (each
+    worker's episode wall time over the workers; its slowest, the workers' first, left out)."""
 
     @property
     def protocol_estimate(self) -> float:
@@ -98,10 +100,11 @@ def episode_cost(folder: Path, dataset: str, episodes: int, workers: int) -> Epi
     factory = load_factory(folder, entry)
     with DecisionTimer(options.decision_timeout) as timer:
         run_episode(factory, ds.episode(sample[0]), timer=timer)  # compile, load caches
-        began = time.perf_counter()
+        began, own = time.perf_counter(), time.process_time()
         for key in sample:
             run_episode(factory, ds.episode(key), timer=timer)
         in_process = (time.perf_counter() - began) / len(sample)
+        in_process_cpu = (time.process_time() - own) / len(sample)
     with IsolatedRunner(folder, entry, options.decision_timeout) as runner:
         began = time.perf_counter()
         runner.run(ds.episode(sample[0]))  # the sandboxes start here
@@ -113,9 +116,10 @@ def episode_cost(folder: Path, dataset: str, episodes: int, workers: int) -> Epi
         spent = sandbox_cpu_seconds() - cpu + time.process_time() - own
     isolated = options.model_copy(update={"isolated": True})
     args = (str(folder), entry, ds.id, isolated.model_dump_json())
-    began = time.perf_counter()
-    for _ in play_all("local", args, sample, workers, ds, None):
-        pass
-    on_workers = (time.perf_counter() - began - start) / len(sample)
-    return EpisodeCost(ds.id, len(sample), len(keys), in_process, sandboxed,
+    # Each worker plays its episodes one after another: the rate of the whole is the workers'
+    # number over an episode's mean wall time there (start-up apart, which the first holds).
+    walls = sorted(played[1] for _, played in play_all("local", args, sample, workers, ds, None))
+    steady = walls[:-workers] if len(walls) > workers else walls
+    on_workers = sum(steady) / len(steady) / workers
+    return EpisodeCost(ds.id, len(sample), len(keys), in_process, in_process_cpu, sandboxed,
                        spent / len(sample), start, workers, on_workers)  # fmt: skip
