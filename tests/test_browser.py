@@ -27,6 +27,7 @@ from test_leaderboard import Page, built_site, site_inputs
 
 from benchmark.leaderboard import build_from_scores
 from benchmark.leaderboard.builder import method_page, slug
+from benchmark.leaderboard.text import track_page
 from benchmark.scoring.scores import Scores, read_scores
 
 pytestmark = pytest.mark.slow  # each page opened in a real browser: seconds a page
@@ -93,7 +94,8 @@ def test_index_renders_to_a_screenshot(chromium: str, site: Path, tmp_path: Path
 def test_pages_load_with_their_script_and_every_row_and_figure(
     chromium: str, site: Path, scores: Scores, tmp_path: Path
 ) -> None:
-    result = open_page(chromium, tmp_path / "profile", (site / "index.html").as_uri(), "--dump-dom")
+    track = site / track_page("usar-v1")
+    result = open_page(chromium, tmp_path / "profile", track.as_uri(), "--dump-dom")
     dom = Page(result.stdout)
     html = next(a for tag, a in dom.elements if tag == "html")
     assert html.get("data-sortable") == "ready", "sort.js did not run to its end"
@@ -106,7 +108,7 @@ def test_pages_load_with_their_script_and_every_row_and_figure(
         p.relative_to(site).as_posix() for p in (site / "plots").glob("usar-v1-*.svg")
     )
     assert sorted(images) == expected
-    for page in ("protocol.html", *(method_page(e.name) for e in scores.entries)):
+    for page in ("index.html", "protocol.html", *(method_page(e.name) for e in scores.entries)):
         open_page(chromium, tmp_path / "profile", (site / page).as_uri(), "--dump-dom")
 
 
@@ -162,6 +164,7 @@ def test_clicking_a_header_sorts_the_table(chromium: str, scores: Scores, tmp_pa
     scores = three_methods(scores)
     index = build_from_scores(scores, tmp_path / "site", tmp_path, replays_per_method=0)
     (index.parent / "static" / "harness.js").write_text(HARNESS, encoding="utf-8")
+    index = index.parent / track_page("usar-v1")  # the rankings are on the track's page
     text = index.read_text(encoding="utf-8")
     tag = '<script src="static/sort.js"></script>'
     assert text.count(tag) == 1
@@ -250,12 +253,16 @@ def run_layout(chromium: str, page: Path, tmp_path: Path, width: int = 1280) -> 
 def test_no_page_scrolls_sideways_at_1280_px_and_the_overview_is_first(
     chromium: str, site: Path, scores: Scores, tmp_path: Path
 ) -> None:
-    for page in ("index.html", "protocol.html", method_page(scores.entries[0].name)):
+    pages = ("index.html", track_page("usar-v1"), "protocol.html",
+             method_page(scores.entries[0].name))  # fmt: skip
+    for page in pages:
         out = run_layout(chromium, site / page, tmp_path)
         assert out["scrollWidth"] <= out["clientWidth"], (page, out)
         assert out["wide"] == [], (page, out["wide"][:5])
         if page == "index.html":
             assert out["first"] == "overview", out
+        if page == track_page("usar-v1"):  # which method is best, by how much: first
+            assert out["first"] == "usar-v1--leaders", out
 
 
 def test_no_figure_clips_its_legend_or_a_title(chromium: str, site: Path, tmp_path: Path) -> None:

@@ -8,6 +8,7 @@ not support. Planted wrong sentences show that each kind of error is caught.
 
 from __future__ import annotations
 
+import math
 import re
 from html import unescape
 from pathlib import Path
@@ -113,7 +114,7 @@ def _plant(views: list[ClaimView], sentence: str) -> list[str]:
 def test_a_planted_wrong_sentence_fails(views: list[ClaimView]) -> None:
     row = views[0].rows[0]  # usar-v1 comm-100
     rel = 100 * row.relative_value
-    right = f"Over five runs DME-DRL needs {rel:.1f} % more steps than Nearest Frontier at comm-100."
+    right = f"Over five runs DME-DRL needs {rel:.1f} % more steps than Nearest Frontier, comm-100."
     assert _plant(views, right) == []
     wrong_number = right.replace(f"{rel:.1f} %", f"{rel - 2:.1f} %")
     assert any("not the measured difference" in w for w in _plant(views, wrong_number))
@@ -127,12 +128,15 @@ def test_a_planted_wrong_sentence_fails(views: list[ClaimView]) -> None:
     setting = ("The thesis found DME-DRL 6 % behind Nearest Frontier on cluttered maps with scan, "
                "action and communication failures.")  # fmt: skip
     assert any("without communication failures" in w for w in _plant(views, setting))
-    # A rounded end said to reach the claimed figure: the interval does not hold 6 %.
-    assert row.relative_low > 0.06
+    # An interval said to reach a figure it does not hold: its end, rounded, is not the figure
+    # (the panel once said "reaching down to 6 %" of an interval starting at 6.4 %).
+    low, high = 100 * row.relative_low, 100 * row.relative_high
+    below = math.floor(low - 0.6)  # under the interval's end, whichever way that end rounds
     reach = (f"DME-DRL is {rel:.0f} % behind Nearest Frontier with perfect communication, its "
-             f"interval [{100 * row.relative_low:.0f} %, {100 * row.relative_high:.0f} %] "
-             "reaching down to 6 %.")  # fmt: skip
-    assert [w for w in _plant(views, reach)] == ["the interval does not reach 6 %"]
+             f"interval [{low:.0f} %, {high:.0f} %] reaching down to {below} %.")  # fmt: skip
+    assert _plant(views, reach) == [f"the interval does not reach {below} %"]
+    inside = f"{math.ceil(low * 10) / 10:.1f}"  # unrounded, a figure the interval holds
+    assert _plant(views, reach.replace(f"down to {below} %", f"down to {inside} %")) == []
     assert any("no setting" in w for w in _plant(views, "DME-DRL is 10 % behind Nearest Frontier."))
     # A sentence about another version of the method, or one training run, is not checked.
     assert _plant(views, "1.1.0 put DME-DRL 15 % behind Nearest Frontier at comm-100.") == []

@@ -40,6 +40,7 @@ from benchmark.leaderboard.csv_tables import _text as csv_text
 from benchmark.leaderboard.markdown import render as render_markdown
 from benchmark.leaderboard.plot_style import BASELINE_COLOURS, OTHER_COLOURS, method_styles
 from benchmark.leaderboard.readmes import readme_page
+from benchmark.leaderboard.text import track_page
 from benchmark.scoring.letters import compact_letters
 from benchmark.scoring.scores import Refusal, Scores, read_scores, score, write_scores
 from benchmark.sim.trajectory import Trajectory
@@ -154,6 +155,11 @@ def read_page(path: Path) -> Page:
     return Page(path.read_text(encoding="utf-8"))
 
 
+def usar_page(site: Path) -> Path:
+    """The usar-v1 track's page, where its rankings and figures are."""
+    return site / track_page("usar-v1")
+
+
 def pages(site: Path) -> list[Path]:
     return sorted(site.glob("*.html"))
 
@@ -200,7 +206,7 @@ def check_no_injected_markup(site: Path) -> None:
 
 
 def test_every_entry_has_a_row_in_every_ranking_and_a_page(site: Path, scores: Scores) -> None:
-    index = read_page(site / "index.html")
+    index = read_page(usar_page(site))
     assert (site / "protocol.html").is_file() and (site / SITE_MARKER).is_file()
     assert len(scores.entries) == 2 and scores.rankings
     for ranking in scores.rankings:
@@ -223,7 +229,7 @@ def test_rank_ties_and_reference_are_shown(site: Path, scores: Scores) -> None:
     text = (site / "index.html").read_text(encoding="utf-8")
     assert "reference" in text and "not distinguishable at 95 %" in text
     assert f"seed {scores.seed}" in text and "2000 resamples" in text
-    index = read_page(site / "index.html")
+    index = read_page(usar_page(site))
     for ranking in scores.rankings:
         rows = index.tables[f"{slug(ranking.dataset)}--{slug(ranking.condition)}"]
         for rr, row in zip(ranking.rows, rows, strict=True):
@@ -233,15 +239,19 @@ def test_rank_ties_and_reference_are_shown(site: Path, scores: Scores) -> None:
 
 def test_plots_are_valid_svg_and_every_one_is_on_a_page(site: Path) -> None:
     svgs = sorted((site / "plots").glob("*.svg"))
-    assert len(svgs) == 5 + 2 * 2  # five comparison figures, two per method
+    assert len(svgs) == 5 + 2 * 2 + 1  # five comparison figures, two per method, the profiles
     shown = {link for path in pages(site) for link in read_page(path).links()}
     for svg in svgs:
         root = ET.parse(svg).getroot()
         assert root.tag == "{http://www.w3.org/2000/svg}svg", svg.name
         assert f"plots/{svg.name}" in shown, f"{svg.name} is on no page"
-    index = read_page(site / "index.html")
-    figures = [a["src"] for tag, a in index.elements if tag == "img"]
+    track = read_page(usar_page(site))
+    figures = [a["src"] for tag, a in track.elements if tag == "img"]
     assert len(figures) == 5 and all(src.endswith(".svg") for src in figures)
+    index = read_page(site / "index.html")
+    assert [a["src"] for tag, a in index.elements if tag == "img"] == [
+        "plots/aggregate-profiles.svg"
+    ]
 
 
 def test_links_between_pages_resolve(site: Path) -> None:
@@ -306,12 +316,12 @@ def test_replays_drawn_by_several_processes_are_the_ones_drawn_by_one(
 
 
 def test_each_column_has_a_page_sorted_without_javascript(site: Path, scores: Scores) -> None:
-    index = read_page(site / "index.html")
+    index = read_page(usar_page(site))
     heads = [a["href"] for tag, a in index.elements if tag == "a" and "#" in a.get("href", "")]
     for column in COLUMNS:
-        page = site / sorted_page(column.key)
+        page = site / sorted_page(column.key, "usar-v1")
         assert page.is_file()
-        assert any(h.startswith(f"{sorted_page(column.key)}#") for h in heads)
+        assert any(h.startswith(f"{sorted_page(column.key, 'usar-v1')}#") for h in heads)
         for table_id, rows in read_page(page).tables.items():
             assert len(rows) == len(scores.entries), table_id
             values = [r[f"sort:{column.key}"] for r in rows]
@@ -322,7 +332,7 @@ def test_each_column_has_a_page_sorted_without_javascript(site: Path, scores: Sc
             assert values[: len(present)] == [v for v in values if v != ""]  # blanks last
             ordered = sorted(present, reverse=column.order == "desc")
             assert present == ordered, (column.key, table_id, values)
-    ranked = read_page(site / "index.html").tables
+    ranked = read_page(usar_page(site)).tables
     for rows in ranked.values():
         assert [int(r["position"]) for r in rows] == list(range(len(rows)))
 
@@ -416,7 +426,7 @@ def test_a_hostile_name_in_the_scores_is_escaped_everywhere(
     assert 'href="https://example.org/a?b=1&amp;c=2"' in text
     files = [p.relative_to(site).as_posix() for p in site.rglob("*") if p.is_file()]
     assert all(re.fullmatch(r"[a-z0-9_./-]+", f) for f in files if f != SITE_MARKER), files
-    index = read_page(site / "index.html")
+    index = read_page(usar_page(site))
     for rows in index.tables.values():
         assert name in [r["method"] for r in rows]
     check_no_injected_markup(site)
@@ -522,7 +532,7 @@ def test_compact_letters_do_not_chain() -> None:
 
 
 def test_rank_cells_show_letters_from_every_pair(site: Path, scores: Scores) -> None:
-    text = (site / "index.html").read_text(encoding="utf-8")
+    text = usar_page(site).read_text(encoding="utf-8")
     assert not re.search(r'<td class="rank"[^>]*>=', text)  # no "=" ranks
     for ranking in scores.rankings:
         table = re.search(rf'<table class="ranking" id="{slug(ranking.dataset)}--'
@@ -536,15 +546,18 @@ def test_rank_cells_show_letters_from_every_pair(site: Path, scores: Scores) -> 
         assert (letters[0] != letters[1]) == apart
 
 
-def test_a_method_added_changes_no_colour() -> None:
+def test_every_method_of_a_site_has_its_own_colour() -> None:
     bundled = sorted(BASELINE_COLOURS)
+    assert {"mappo", "minpos"} <= set(bundled)  # once near-identical oranges
     before = method_styles([*bundled, "alpha_method", "zeta"])
     after = method_styles([*bundled, "alpha_method", "zeta", "aaa_new", "b"])
-    assert all(before[n].colour == after[n].colour for n in before)
-    assert before["nearest_frontier"].colour == BASELINE_COLOURS["nearest_frontier"] == "#0072B2"
-    assert len({BASELINE_COLOURS[n] for n in bundled}) == len(bundled)  # none shares a colour
-    digest = hashlib.sha256(b"zeta").digest()
-    assert after["zeta"].colour == OTHER_COLOURS[digest[0] % len(OTHER_COLOURS)]
+    assert all(before[n].colour == after[n].colour == BASELINE_COLOURS[n] for n in bundled)
+    assert before["nearest_frontier"].colour == "#0072B2"
+    for styles in (before, after):  # no two methods share a colour while colours last
+        assert len({s.colour for s in styles.values()}) == len(styles)
+    # A method whose name's colour no one before it has keeps it.
+    digest = hashlib.sha256(b"alpha_method").digest()
+    assert after["alpha_method"].colour == OTHER_COLOURS[digest[0] % len(OTHER_COLOURS)]
     assert not set(OTHER_COLOURS) & set(BASELINE_COLOURS.values())
     # Within one site no two methods share both colour and line style, or colour and marker.
     many = method_styles([*bundled, *(f"method_{i}" for i in range(30))])
@@ -557,7 +570,20 @@ def test_overview_comes_first_and_every_track_is_there(site: Path, scores: Score
     text = (site / "index.html").read_text(encoding="utf-8")
     tracks = [text.index(f'id="{t}--overview"') for t in ("usar-v1", "floorplan-v1", "large-v1")]
     assert tracks == sorted(tracks)
-    assert tracks[-1] < text.index('class="ranking"') and tracks[0] < text.index("<figure")
+    assert tracks[-1] < text.index("<figure") and 'class="ranking"' not in text
+    # The track's page opens on its leaders, then its overview, rankings and figures.
+    page = usar_page(site).read_text(encoding="utf-8")
+    order = [
+        page.index(s)
+        for s in (
+            'id="usar-v1--leaders"',
+            'id="usar-v1--overview"',
+            'class="ranking"',
+            "<figure",
+            'id="usar-v1--compute"',
+        )
+    ]
+    assert order == sorted(order)
     assert "No record of large-v1 is scored here" in text and "docs/datasets.md" in text
     assert "usar-v2 is usar-v1 with a validation split" in text
     assert "byte for byte, so methods are ranked on usar-v1." in text

@@ -39,11 +39,16 @@ from pathlib import Path
 
 from benchmark.dataset import Dataset
 from benchmark.harness.records import RecordError
+from benchmark.leaderboard.aggregate import aggregate
+from benchmark.leaderboard.aggregate_view import aggregate_csv, aggregate_view
 from benchmark.leaderboard.claims import claim_views
+from benchmark.leaderboard.compute_view import compute_rows
 from benchmark.leaderboard.csv_tables import (
     CsvTable,
     claims_csv,
+    compute_csv,
     entry_csvs,
+    leader_csv,
     overview_csv,
     ranking_csv,
     write_csv,
@@ -51,6 +56,7 @@ from benchmark.leaderboard.csv_tables import (
 from benchmark.leaderboard.figures import dataset_figures, method_figures
 from benchmark.leaderboard.generalisation import generalisation, generalisation_csv
 from benchmark.leaderboard.heldout_view import heldout_views
+from benchmark.leaderboard.leader_view import leader_view
 from benchmark.leaderboard.letters_view import Arrays, Letters, all_letters, record_steps
 from benchmark.leaderboard.overview import overview, track_order
 from benchmark.leaderboard.pages import (
@@ -185,13 +191,15 @@ def _write_site(
         (work / HELDOUT_FILE).write_text(heldout.model_dump_json(indent=1) + "\n", "utf-8")
     step.total = step.done + len(gifs)
     draw_gifs(gifs, workers, step)
+    summary = aggregate(scores.rankings, site.arrays, scores.reference)
+    pooled = aggregate_view(summary, site.styles, site.swatches, work) if summary else None
     claims = claim_views(site.entry_map, scores.reference)
     readmes = site.readmes(work, records_root)
     transfer = generalisation(scores, records_root, site.arrays, site.swatches)
-    csvs = [*site.csvs, claims_csv(claims)]
+    csvs = [*site.csvs, claims_csv(claims), *([aggregate_csv(pooled)] if pooled else [])]
     csvs += [generalisation_csv(transfer)] if transfer.rows else []
     write_csv(work, csvs)
-    write_pages(work, scores, datasets, methods, site.swatches, claims, readmes, transfer)
+    write_pages(work, scores, datasets, methods, site.swatches, claims, readmes, transfer, pooled)
     write_static(work, site.styles, site.swatches)
     (work / SITE_MARKER).write_text(
         "Built by `mre-bench leaderboard build`; the next build replaces this folder.\n",
@@ -218,6 +226,7 @@ class _Site:
     """(name, dataset) -> the steps of its records (:func:`record_steps`)."""
     csvs: list[CsvTable]
     """The CSV files of the tables made so far."""
+    records_root: Path
 
     @classmethod
     def of(cls, scores: Scores, replays_per_method: int, records_root: Path) -> _Site:
@@ -244,7 +253,7 @@ class _Site:
         arrays = record_steps(scores, records_root)
         letters = all_letters(scores, records_root, arrays)
         return cls(scores, by_dataset, rankings, datasets, styles, swatches, entry_map, choices,
-                   letters, arrays, [])  # fmt: skip
+                   letters, arrays, [], records_root)  # fmt: skip
 
     def steps(self) -> int:
         """How much there is to draw, for the progress bar."""
@@ -271,7 +280,14 @@ class _Site:
         if summary.rows:
             self.csvs.append(overview_csv(summary))
         figures = dataset_figures(dataset, entries, self.styles, work, step) if entries else []
-        return DatasetView(dataset, slug(dataset), tables, figures, entries, summary)
+        leader = leader_view(dataset, slug(dataset), rankings, self.arrays, self.scores,
+                             self.swatches)  # fmt: skip
+        mine = [e for (_, d), e in self.entry_map.items() if d == dataset]
+        compute = compute_rows(mine, self.records_root, self.swatches)
+        self.csvs += [leader_csv(leader)] if leader.rows else []
+        self.csvs += [compute_csv(dataset, compute)] if compute else []
+        return DatasetView(dataset, slug(dataset), tables, figures, entries, summary, [], leader,
+                           compute)  # fmt: skip
 
     def readmes(self, work: Path, records_root: Path) -> dict[str, ReadmeView]:
         """Each method's README page, where its submission folder has one."""

@@ -18,7 +18,7 @@ from benchmark.dataset import SPECS, DatasetError, load_dataset
 class ConditionWords:
     name: str
     short: str
-    """A few words for a column header: ``no failures``, ``0 % comm., 10 % fail`` (scans and moves)."""
+    """A few words for a column header: ``no failures``, ``0 % comm., 10 % fail``."""
     long: str
     """The whole definition, for a caption or a tooltip."""
 

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from benchmark.leaderboard.claims import ClaimView
+from benchmark.leaderboard.compute_view import ComputeRow
+from benchmark.leaderboard.leader_view import LeaderView
 from benchmark.leaderboard.overview import Overview
 from benchmark.leaderboard.text import slug
 from benchmark.scoring.scores import Entry, Ranking
@@ -127,3 +129,29 @@ def entry_csvs(entry: Entry, base: str) -> tuple[CsvTable, CsvTable]:
     ]  # fmt: skip
     return metrics, CsvTable(f"{CSV}/{base}-per-map.csv", ["condition", "map", "mean_steps"],
                              per_map)  # fmt: skip
+
+
+def leader_csv(view: LeaderView) -> CsvTable:
+    """A track's differences to each condition's leader."""
+    header = ["method", "condition", "leader", "diff_steps_mean", "diff_steps_low",
+              "diff_steps_high", "distinguishable"]  # fmt: skip
+    rows: list[list[Cell]] = []
+    for row in view.rows:
+        for w, (lead, _), cell in zip(view.words, view.leaders, row.cells, strict=True):
+            if cell is None:
+                continue
+            iv = cell.interval
+            mean = 0.0 if cell.leader else (iv.mean if iv else None)
+            rows.append([row.name, w.name, lead, mean,
+                         iv.low if iv else None, iv.high if iv else None,
+                         str(cell.distinguishable).lower()])  # fmt: skip
+    return CsvTable(f"{CSV}/{slug(view.track)}-leader.csv", header, rows)
+
+
+def compute_csv(track: str, rows: Sequence[ComputeRow]) -> CsvTable:
+    """A track's compute table."""
+    header = ["method", "runs", "episodes", "wall_s_mean", "wall_median", "wall_total", "cpu",
+              "machines"]  # fmt: skip
+    out: list[list[Cell]] = [[r.name, r.runs, r.episodes, r.mean_s, r.wall_median, r.wall_total,
+                              r.cpu, r.machines] for r in rows]  # fmt: skip
+    return CsvTable(f"{CSV}/{slug(track)}-compute.csv", header, out)

@@ -15,19 +15,23 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 from benchmark import PACKAGE_ROOT
 from benchmark.dataset import SPECS
 from benchmark.leaderboard import markdown
+from benchmark.leaderboard.aggregate_view import AggregateView
 from benchmark.leaderboard.claims import ClaimView
 from benchmark.leaderboard.claims_text import claim_sentences
+from benchmark.leaderboard.compute_view import ComputeRow
 from benchmark.leaderboard.conditions_text import condition_words
 from benchmark.leaderboard.csv_tables import CSV
 from benchmark.leaderboard.figures import FigureView
 from benchmark.leaderboard.generalisation import GENERALISATION_CSV, Generalisation
 from benchmark.leaderboard.heldout_view import HeldoutView
+from benchmark.leaderboard.leader_view import LeaderView
 from benchmark.leaderboard.overview import MARKS, OVERALL_RULE, Overview
 from benchmark.leaderboard.plot_style import MethodStyle
 from benchmark.leaderboard.readmes import ReadmeView
 from benchmark.leaderboard.replays import ReplayView
 from benchmark.leaderboard.tables import COLUMNS, Table, runs_text
 from benchmark.leaderboard.text import (
+    INDEX,
     KIND_TEXT,
     PROTOCOL_PAGE,
     entry_trained,
@@ -37,6 +41,7 @@ from benchmark.leaderboard.text import (
     percent,
     slug,
     sorted_page,
+    track_page,
     training_kind,
     web_link,
 )
@@ -59,6 +64,15 @@ class DatasetView:
     overview: Overview
     heldout: list[HeldoutView] = field(default_factory=list)
     """Held-out results beside the public ones (none: the page is as without held-out sets)."""
+    leader: LeaderView | None = None
+    """Each condition's leader and every method's difference to it."""
+    compute: list[ComputeRow] = field(default_factory=list)
+    """The time each method took per episode."""
+
+    @property
+    def has_page(self) -> bool:
+        """Whether the track has a page of its own (anything scored to show)."""
+        return bool(self.tables or self.figures or self.entries)
 
 
 @dataclass
@@ -199,7 +213,7 @@ def _environment() -> Environment:
     )
     env.globals.update(COLUMNS=COLUMNS, sorted_page=sorted_page, method_page=method_page, slug=slug,
                        training_kind=training_kind, KIND_TEXT=KIND_TEXT,
-                       claim_sentences=claim_sentences)  # fmt: skip
+                       claim_sentences=claim_sentences, track_page=track_page)  # fmt: skip
     return env
 
 
@@ -216,10 +230,11 @@ def track_rules() -> list[dict[str, Any]]:
 def write_pages(
     work: Path, scores: Scores, datasets: list[DatasetView], methods: dict[str, list[EntryView]],
     swatches: dict[str, str], claims: list[ClaimView], readmes: dict[str, ReadmeView],
-    transfer: Generalisation | None = None,
+    transfer: Generalisation | None = None, aggregate: AggregateView | None = None,
 ) -> None:  # fmt: skip
-    """Every page into ``work``: the index once per sort column (with the generalisation view
-    ``transfer``), each method's and its README's, the protocol."""
+    """Every page into ``work``: the index (with the generalisation view ``transfer`` and the
+    ``aggregate`` view), each track's once per sort column, each method's and its README's, the
+    protocol."""
     env = _environment()
     common = {
         "scores": scores,
@@ -228,21 +243,23 @@ def write_pages(
         "n_bootstrap": N_BOOTSTRAP,
         "rank_metric": RANK_METRIC,
         "readmes": readmes,
+        "track_pages": [v.id for v in datasets if v.has_page],
     }
 
     def write(page: str, template: str, **context: Any) -> None:
         html = env.get_template(template).render(**common, page=page, **context)
         (work / page).write_text(html, encoding="utf-8")
 
-    for column in COLUMNS:
-        page = sorted_page(column.key)
-        copies = [
-            dataclasses.replace(v, tables=[t.sorted_by(column.key) for t in v.tables])
-            for v in datasets
-        ]
-        write(page, "index.html.j2", datasets=copies, sort_column=column, claims=claims,
-              overall_rule=OVERALL_RULE, marks=MARKS, entries=_methods_once(datasets),
-              transfer=transfer, transfer_csv=GENERALISATION_CSV)  # fmt: skip
+    write(INDEX, "index.html.j2", datasets=datasets, claims=claims, overall_rule=OVERALL_RULE,
+          marks=MARKS, entries=_methods_once(datasets), transfer=transfer,
+          transfer_csv=GENERALISATION_CSV, aggregate=aggregate)  # fmt: skip
+    for view in (v for v in datasets if v.has_page):
+        spec = SPECS.get(view.id)
+        for column in COLUMNS:
+            copy = dataclasses.replace(view, tables=[t.sorted_by(column.key) for t in view.tables])
+            write(sorted_page(column.key, view.id), "track.html.j2", ds=copy, sort_column=column,
+                  description=spec.description if spec else "", overall_rule=OVERALL_RULE,
+                  marks=MARKS)  # fmt: skip
     for name, views in methods.items():
         write(method_page(name), "method.html.j2", name=name, views=views,
               swatch=swatches.get(name, ""), reference=scores.reference)  # fmt: skip

@@ -34,30 +34,31 @@ BASELINE_COLOURS: dict[str, str] = {
     "planning": "#56B4E9",  # sky blue
     "random_walk": "#000000",  # black
     "random_frontier": "#882255",  # Tol's wine
+    "mappo": "#332288",  # Tol's indigo
 }
 """The bundled baselines' colours: Okabe-Ito's seven without yellow (too pale on white), and
-one of Paul Tol's colour-blind-safe set; fixed, whatever else is on the board."""
+two of Paul Tol's colour-blind-safe set; fixed, whatever else is on the board. MAPPO had a hashed
+colour, Tol's sand, which beside minpos' orange read as the same orange."""
 
 OTHER_COLOURS: tuple[str, ...] = (
-    "#332288",  # Tol's indigo
     "#44AA99",  # teal
     "#117733",  # green
     "#999933",  # olive
     "#CC6677",  # rose
     "#AA4499",  # purple
-    "#DDAA33",  # sand, darkened to read on white
     "#6699CC",  # Tol's medium-contrast blue
 )
-"""Colours of every other method: its name's sha256 picks one, so adding a method never changes
-another's colour."""
+"""Colours of every other method: its name's sha256 picks one; one already taken on the site
+gives way to the next free one (:func:`method_styles`). Sand is not among them: beside minpos'
+orange it is the same orange."""
 
-_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "h")
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "h", "*")
 _HATCHES = ("", "///", "\\\\\\", "xxx", "...", "+++", "ooo", "---")
 _LINESTYLES: tuple[Any, ...] = (
     "-", (0, (5, 2)), (0, (1, 1.5)), (0, (5, 2, 1, 2)), (0, (9, 2)), (0, (5, 1.5, 1, 1.5, 1, 1.5)),
-    (0, (2, 2)), (0, (9, 2, 2, 2)),
+    (0, (2, 2)), (0, (9, 2, 2, 2)), (0, (3, 1, 1, 1, 1, 1)),
 )  # fmt: skip
-"""Eight markers and eight line styles, one each for the eight baselines."""
+"""Nine markers and nine line styles, one each for the nine baselines."""
 _CONDITION_LINESTYLES: tuple[Any, ...] = ("-", (0, (5, 2)), (0, (5, 2, 1, 2)), (0, (1, 1.2)))
 """Line styles of the conditions on a method's own figure, in the dataset's order."""
 
@@ -99,14 +100,21 @@ def stable_style(name: str) -> MethodStyle:
 def method_styles(names: Sequence[str]) -> dict[str, MethodStyle]:
     """One style per method: its :func:`stable_style`, the baselines first, then by name.
 
-    The colour never changes. Where a method would share its colour *and* its marker or line
-    style with one before it, it takes the next free marker or line style instead, so no two
-    methods of one site look alike in a line figure.
+    A baseline's colour never changes. Another method keeps its name's colour unless a method
+    before it on the site has it; then it takes the next colour of :data:`OTHER_COLOURS` no one
+    has, so every method of a site has a colour of its own while they last (with more methods
+    than colours, the colour repeats and the marker and line style tell them apart). Where a
+    method would share its colour *and* its marker or line style with one before it, it takes
+    the next free marker or line style instead, so no two methods look alike in a line figure.
     """
     ordered = sorted(set(names), key=lambda n: (n not in BASELINE_COLOURS, n))
     styles: dict[str, MethodStyle] = {}
     for name in ordered:
         style = stable_style(name)
+        taken = {s.colour for s in styles.values()}
+        if name not in BASELINE_COLOURS and style.colour in taken:
+            free = _next_free(style.colour, OTHER_COLOURS, taken)
+            style = MethodStyle(free, style.marker, style.hatch, style.linestyle)
         same = [s for s in styles.values() if s.colour == style.colour]
         marker = _next_free(style.marker, _MARKERS, {s.marker for s in same})
         line = _next_free(style.linestyle, _LINESTYLES, [s.linestyle for s in same])

@@ -33,8 +33,16 @@ def method_page(name: str) -> str:
     return f"method-{slug(name)}.html"
 
 
-def sorted_page(key: str) -> str:
-    return INDEX if key == "rank" else f"index-by-{key}.html"
+def track_page(track: str) -> str:
+    """A track's own page: its leaders, overview, rankings, figures and compute."""
+    return f"track-{slug(track)}.html"
+
+
+def sorted_page(key: str, track: str | None = None) -> str:
+    """The page whose ranking tables are sorted by column ``key``: a track's page (or the
+    index, where tables once were) and its copies ``...-by-<key>.html``."""
+    page = INDEX if track is None else track_page(track)
+    return page if key == "rank" else page.replace(".html", f"-by-{key}.html")
 
 
 def web_link(value: str | None) -> dict[str, str] | None:

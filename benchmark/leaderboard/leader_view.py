@@ -1,0 +1,157 @@
+"""Each condition's leader and every method's distance to it: the answer to "which method is best
+under this condition, and by how much", first on a track's page.
+
+The leader of a condition is the method with the fewest mean steps (its ranking's first). Every
+other method's paired difference to it, over identical episodes, comes from the scoring
+package's own comparison (:func:`benchmark.scoring.seeds.runs_paired`, each method's training
+runs resampled too) on the steps of the run records, drawn from the same generator as the
+letters' comparison of that pair (:func:`_rng`), so a pair's interval and its letters always
+agree. Where a record cannot be read, the cell keeps the means' difference and says it has no
+interval.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from benchmark.leaderboard.conditions_text import ConditionWords, condition_words
+from benchmark.leaderboard.letters_view import Arrays
+from benchmark.leaderboard.text import interval_text, method_page, number
+from benchmark.scoring.letters import pair_rng
+from benchmark.scoring.scores import METRICS, RANK_METRIC, Interval, Ranking, Scores
+from benchmark.scoring.seeds import runs_paired
+
+
+@dataclass
+class LeaderCell:
+    text: str
+    """The difference to the leader (``+12.3``), or ``leader``."""
+    detail: str
+    """Its interval, or why there is none."""
+    relative: str
+    distinguishable: bool
+    leader: bool
+    interval: Interval | None
+
+
+@dataclass
+class LeaderRow:
+    name: str
+    href: str
+    swatch: str
+    cells: list[LeaderCell | None]
+
+
+@dataclass
+class LeaderView:
+    track: str
+    anchor: str
+    words: list[ConditionWords] = field(default_factory=list)
+    leaders: list[tuple[str, str]] = field(default_factory=list)
+    """Per condition: the leader and its mean steps with interval, as text."""
+    rows: list[LeaderRow] = field(default_factory=list)
+    answers: list[str] = field(default_factory=list)
+    """Per condition, the answer in one sentence."""
+
+
+def _rng(scores: Scores, ranking: Ranking, a: str, b: str) -> np.random.Generator:
+    """The generator of the pair's comparison: the letters' (``a < b``)."""
+    return pair_rng(scores.seed, ranking.dataset, ranking.condition, a, b)
+
+
+def difference(
+    scores: Scores, ranking: Ranking, arrays: dict[tuple[str, str], Arrays | None], name: str,
+    leader: str,
+) -> Interval | None:  # fmt: skip
+    """``name`` minus ``leader`` in the ranking's metric over identical episodes, with its
+    interval; None where either's record steps are missing."""
+    a, b = (arrays.get((n, ranking.dataset)) for n in (name, leader))
+    steps_a = a.get(ranking.condition) if a else None
+    steps_b = b.get(ranking.condition) if b else None
+    if steps_a is None or steps_b is None or steps_a.shape[1:] != steps_b.shape[1:]:
+        return None
+    first, second = sorted((name, leader))
+    x, y = (steps_a, steps_b) if first == name else (steps_b, steps_a)
+    up = METRICS[ranking.metric][1]
+    d = runs_paired(x, y, _rng(scores, ranking, first, second), up).difference
+    if first == name:
+        return Interval(mean=d.mean, low=d.low, high=d.high)
+    return Interval(mean=-d.mean, low=-d.high, high=-d.low)  # leader - name, turned round
+
+
+def _cell(iv: Interval | None, mean_gap: float, base: float) -> LeaderCell:
+    relative = f"{100 * mean_gap / base:+.1f} %" if base else "–"
+    if iv is None:
+        return LeaderCell(number(mean_gap, RANK_METRIC, True), "no interval (record unread)",
+                          relative, False, False, None)  # fmt: skip
+    text, detail = interval_text(iv, RANK_METRIC, signed=True)
+    apart = iv.low > 0 or iv.high < 0
+    return LeaderCell(text, detail, relative, apart, False, iv)
+
+
+def leader_view(
+    track: str, anchor: str, rankings: list[Ranking], arrays: dict[tuple[str, str], Arrays | None],
+    scores: Scores, swatches: dict[str, str],
+) -> LeaderView:  # fmt: skip
+    """The leader of each of the track's rankings (one per condition) and every method's
+    difference to it."""
+    view = LeaderView(track, anchor)
+    if not rankings:
+        return view
+    names = [r.name for r in rankings[0].rows]
+    cells: dict[str, list[LeaderCell | None]] = {n: [] for n in names}
+    for ranking in rankings:
+        lead = ranking.rows[0]
+        shown = interval_text(Interval(mean=lead.mean, low=lead.low, high=lead.high), RANK_METRIC)
+        view.leaders.append((lead.name, " ".join(shown)))
+        p_comm = _p_comm(scores, track, ranking.condition)
+        view.words.append(condition_words(track, ranking.condition, p_comm))
+        means = {r.name: r.mean for r in ranking.rows}
+        for name in names:
+            if name not in means:
+                cells[name].append(None)
+            elif name == lead.name:
+                cells[name].append(LeaderCell("leader", "", "", False, True, None))
+            else:
+                iv = difference(scores, ranking, arrays, name, lead.name)
+                cells[name].append(_cell(iv, means[name] - lead.mean, lead.mean))
+        view.answers.append(_answer(view.words[-1], ranking, [cells[n][-1] for n in names], names))
+    view.rows = [LeaderRow(n, method_page(n), swatches.get(n, ""), cells[n]) for n in names]
+    return view
+
+
+def _p_comm(scores: Scores, track: str, cond: str) -> float | None:
+    for e in scores.entries:
+        if e.dataset == track:
+            for c in e.conditions:
+                if c.condition == cond:
+                    return c.p_comm
+    return None
+
+
+def _answer(
+    words: ConditionWords, ranking: Ranking, cells: list[LeaderCell | None], names: list[str]
+) -> str:
+    """``comm-0 (...): fewest steps market, 250.1; next planning, +12.3 [+5.1, +19.0] steps
+    (+4.9 %), distinguishable; 2 others not distinguishable from it.``"""
+    lead = ranking.rows[0]
+    head = (
+        f"{words.name} ({words.long}): fewest steps {lead.name}, {number(lead.mean, RANK_METRIC)}"
+    )
+    if len(ranking.rows) < 2:
+        return head + "."
+    second = ranking.rows[1].name
+    cell = cells[names.index(second)]
+    if cell is None:
+        return head + "."
+    verdict = "distinguishable" if cell.distinguishable else "not distinguishable at 95 %"
+    if cell.interval is None:
+        verdict = "no interval"
+    tied = [c for c in cells if c and not c.leader and c.interval and not c.distinguishable]
+    rest = "; every other method distinguishable from it"
+    if tied:
+        rest = f"; {len(tied)} method{'s' if len(tied) != 1 else ''} not distinguishable from it"
+    return (f"{head}; next {second}, {cell.text} {cell.detail} steps ({cell.relative}), "
+            f"{verdict}{rest}.")  # fmt: skip
