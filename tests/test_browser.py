@@ -87,8 +87,6 @@ def test_index_renders_to_a_screenshot(chromium: str, site: Path, tmp_path: Path
               f"--screenshot={shot}", "--window-size=1400,1800")  # fmt: skip
     data = shot.read_bytes()
     assert data[:8] == PNG_SIGNATURE and len(data) > 50_000  # tables, text and figures
-    if os.environ.get("MRE_SAVE_SCREENSHOT") == "1":
-        shutil.copyfile(shot, ROOT / "docs" / "leaderboard.png")
 
 
 def test_pages_load_with_their_script_and_every_row_and_figure(

@@ -9,10 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark import PACKAGE_ROOT
 from benchmark.leaderboard.aggregate import aggregate, data_rng
 from benchmark.leaderboard.compute_view import compute_row
 from benchmark.leaderboard.leader_view import leader_view
-from benchmark.scoring.letters import pair_rng
+from benchmark.leaderboard.screenshot import stale
+from benchmark.scoring.draws import full_protocol_rng
 from benchmark.scoring.scores import Ranking, RankRow, Scores
 from benchmark.scoring.seeds import runs_paired
 
@@ -43,7 +45,7 @@ def test_every_method_is_measured_against_the_leader_as_scoring_compares_them() 
     for name in ("alpha", "mid"):
         # The pair's own comparison (its generator the letters'), turned to method - leader.
         first, second = sorted((name, "zeta"))
-        gen = pair_rng(7, "usar-v1", "comm-0", first, second)
+        gen = full_protocol_rng("usar-v1", "test", ["comm-0"])  # the letters' generator
         d = runs_paired(steps[first], steps[second], gen, False).difference
         sign = 1.0 if first == name else -1.0
         cell = cells[name]
@@ -129,3 +131,15 @@ def test_compute_is_read_from_each_records_timings(tmp_path: Path) -> None:
     with (tmp_path / "r1" / "timings.jsonl").open("a", encoding="utf-8") as f:
         f.write(json.dumps({"episode": [], "wall_s": 1.0, "cpu_s": 0.5}) + "\n")
     assert compute_row(entry, tmp_path, "").cpu.startswith("not recorded")  # 1 of 5 has CPU
+
+
+def test_the_docs_screenshot_shows_the_committed_scores_with_todays_pages() -> None:
+    """docs/leaderboard.png is retaken (``mre-bench leaderboard build --screenshot
+    docs/leaderboard.png``) whenever the scores or a template or style sheet change."""
+    png = PACKAGE_ROOT / "docs" / "leaderboard.png"
+    changed = stale(png, PACKAGE_ROOT / "leaderboard" / "scores.json")
+    assert not changed, (
+        "docs/leaderboard.png is stale: run `mre-bench leaderboard build --screenshot "
+        f"docs/leaderboard.png`; changed since: {[line.split()[-1] for line in changed]}"
+    )
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

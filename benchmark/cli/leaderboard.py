@@ -52,8 +52,12 @@ def build(
     workers: Annotated[
         int, typer.Option(min=0, help="Processes drawing the replays (default: all cores).")
     ] = 0,
+    screenshot: Annotated[
+        Path | None,
+        typer.Option(help="Also save the index at 1,280 px as this PNG (headless Chromium)."),
+    ] = None,
 ) -> None:
-    """Build index.html, one page per method, protocol.html, figures and replays."""
+    """Build index.html, a page per track and per method, protocol.html, figures and replays."""
     from benchmark.leaderboard import LeaderboardError
     from benchmark.leaderboard import build as build_site
 
@@ -71,7 +75,11 @@ def build(
                 workers=workers,
                 progress=progress,
             )
-    except LeaderboardError as exc:
+        if screenshot is not None:
+            from benchmark.leaderboard.screenshot import take
+
+            take(index, screenshot, scores_path)
+    except LeaderboardError as exc:  # the screenshot's errors are of this kind too
         err.print(styled("bold red", "error:", f" {exc}"), highlight=False, soft_wrap=True)
         raise typer.Exit(2) from None
     stdout.print(f"leaderboard written to {index.parent}; open {index}", highlight=False,

@@ -4,8 +4,9 @@ under this condition, and by how much", first on a track's page.
 The leader of a condition is the method with the fewest mean steps (its ranking's first). Every
 other method's paired difference to it, over identical episodes, comes from the scoring
 package's own comparison (:func:`benchmark.scoring.seeds.runs_paired`, each method's training
-runs resampled too) on the steps of the run records, drawn from the same generator as the
-letters' comparison of that pair (:func:`_rng`), so a pair's interval and its letters always
+runs resampled too) on the steps of the run records, drawn from the generator the letters and
+``score`` draw with (:func:`_rng`: the condition's episodes,
+:func:`benchmark.scoring.draws.full_protocol_rng`), so a pair's interval and its letters always
 agree. Where a record cannot be read, the cell keeps the means' difference and says it has no
 interval.
 """
@@ -16,10 +17,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from benchmark.dataset import DatasetError
 from benchmark.leaderboard.conditions_text import ConditionWords, condition_words
 from benchmark.leaderboard.letters_view import Arrays
 from benchmark.leaderboard.text import interval_text, method_page, number
-from benchmark.scoring.letters import pair_rng
+from benchmark.scoring.draws import full_protocol_rng
 from benchmark.scoring.scores import METRICS, RANK_METRIC, Interval, Ranking, Scores
 from benchmark.scoring.seeds import runs_paired
 
@@ -56,9 +58,14 @@ class LeaderView:
     """Per condition, the answer in one sentence."""
 
 
-def _rng(scores: Scores, ranking: Ranking, a: str, b: str) -> np.random.Generator:
-    """The generator of the pair's comparison: the letters' (``a < b``)."""
-    return pair_rng(scores.seed, ranking.dataset, ranking.condition, a, b)
+def _rng(scores: Scores, ranking: Ranking) -> np.random.Generator | None:
+    """The generator of a comparison in this ranking: the letters' and ``score``'s, drawn from
+    the condition's episodes (None where the dataset is not installed here)."""
+    split = next((e.split for e in scores.entries if e.dataset == ranking.dataset), "test")
+    try:
+        return full_protocol_rng(ranking.dataset, split, [ranking.condition])
+    except DatasetError:
+        return None
 
 
 def difference(
@@ -72,10 +79,13 @@ def difference(
     steps_b = b.get(ranking.condition) if b else None
     if steps_a is None or steps_b is None or steps_a.shape[1:] != steps_b.shape[1:]:
         return None
-    first, second = sorted((name, leader))
+    rng = _rng(scores, ranking)
+    if rng is None:
+        return None
+    first = min(name, leader)  # the pair in the letters' order
     x, y = (steps_a, steps_b) if first == name else (steps_b, steps_a)
     up = METRICS[ranking.metric][1]
-    d = runs_paired(x, y, _rng(scores, ranking, first, second), up).difference
+    d = runs_paired(x, y, rng, up).difference
     if first == name:
         return Interval(mean=d.mean, low=d.low, high=d.high)
     return Interval(mean=-d.mean, low=-d.high, high=-d.low)  # leader - name, turned round
