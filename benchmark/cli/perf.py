@@ -65,6 +65,7 @@ def perf_command(
     ] = None,
 ) -> None:
     """Measure the simulator's speed and print team-steps per second."""
+    # Why this is long: one typer option per measurement's setting; the body only dispatches.
     if sandboxed is not None:
         _sandboxed_table(sandboxed, tracks.split(","), episodes, workers)
         return
