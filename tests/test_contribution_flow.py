@@ -21,9 +21,12 @@ from pathlib import Path
 import pytest
 from test_dataset_cli import TINY_SPEC
 from test_pr_check import git, make_repo
+from typer.testing import CliRunner
 
 from benchmark import PACKAGE_ROOT
 from benchmark.api import Action, Observation, RobotContext
+from benchmark.cli import score as score_command
+from benchmark.cli.app import app
 from benchmark.cli.pr_check import folder_tools
 from benchmark.dataset import build_dataset
 from benchmark.dataset.store import ENV_EXTRA
@@ -139,3 +142,22 @@ def test_each_contributed_method_passes_the_pre_pr_checks_lint_and_types(folder:
     files): each contributed folder is checked here, as `mre-bench pr-check` checks it."""
     failed = [d for ok, d in folder_tools(PACKAGE_ROOT, folder.relative_to(PACKAGE_ROOT)) if not ok]
     assert failed == []
+
+
+# ------------------------------------------------------------------------------ what it writes
+
+
+def test_score_writes_under_out_unless_told_never_the_published_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """CONTRIBUTING's `mre-bench score submissions/` on a clone: out/scores.json, which git
+    ignores; leaderboard/scores.json is the publishing workflow's alone (it names it)."""
+    monkeypatch.setattr(score_command, "PACKAGE_ROOT", tmp_path)  # a clone of the project
+    (tmp_path / "submissions").mkdir()
+    done = CliRunner().invoke(app, ["score", str(tmp_path / "submissions")])
+    assert done.exit_code == 0, done.output
+    assert (tmp_path / "out" / "scores.json").is_file()
+    assert not (tmp_path / "leaderboard").exists()
+    workflow = (PACKAGE_ROOT / ".github" / "workflows" / "publish.yml").read_text()
+    assert "mre-bench score submissions/ --out leaderboard/scores.json" in workflow
+    assert "/out/" in (PACKAGE_ROOT / ".gitignore").read_text().split()
