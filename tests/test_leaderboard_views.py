@@ -60,6 +60,19 @@ def test_every_method_is_measured_against_the_leader_as_scoring_compares_them() 
     assert "fewest steps zeta" in answer and "next mid" in answer
 
 
+def test_one_episode_per_map_and_one_run_gives_no_interval() -> None:
+    """As on large-v1: nothing to resample, so no zero-width interval and no verdict."""
+    steps = {"a": np.array([[[100.0], [200.0]]]), "b": np.array([[[150.0], [260.0]]])}
+    ranking = _ranking("large-v1", "ideal", steps)
+    arrays = {(n, "large-v1"): {"ideal": a} for n, a in steps.items()}
+    scores = Scores.model_construct(seed=7, entries=[])
+    view = leader_view("large-v1", "large-v1", [ranking], arrays, scores, {})
+    cell = next(r.cells[0] for r in view.rows if r.name == "b")
+    assert cell is not None and cell.interval is None and not cell.distinguishable
+    assert cell.text == "+55.0" and cell.detail == "no interval"
+    assert view.answers[0].endswith("next b, +55.0 steps (+36.7 %), no interval.")
+
+
 def _mann_whitney(x: np.ndarray, y: np.ndarray) -> float:
     """P(a draw of x needs fewer steps than a draw of y), ties one half, over every pair."""
     a, b = x.ravel()[:, None], y.ravel()[None, :]

@@ -7,8 +7,9 @@ package's own comparison (:func:`benchmark.scoring.seeds.runs_paired`, each meth
 runs resampled too) on the steps of the run records, drawn from the generator the letters and
 ``score`` draw with (:func:`_rng`: the condition's episodes,
 :func:`benchmark.scoring.draws.full_protocol_rng`), so a pair's interval and its letters always
-agree. Where a record cannot be read, the cell keeps the means' difference and says it has no
-interval.
+agree. Where a record cannot be read, or there is nothing to resample (one episode per map and
+one training run each, as on large-v1, where every interval would have zero width), the cell
+keeps the means' difference and says it has no interval.
 """
 
 from __future__ import annotations
@@ -79,6 +80,8 @@ def difference(
     steps_b = b.get(ranking.condition) if b else None
     if steps_a is None or steps_b is None or steps_a.shape[1:] != steps_b.shape[1:]:
         return None
+    if steps_a.shape[2] == 1 and steps_a.shape[0] == steps_b.shape[0] == 1:
+        return None  # one episode per map and one run each: nothing to resample (large-v1)
     rng = _rng(scores, ranking)
     if rng is None:
         return None
@@ -94,7 +97,7 @@ def difference(
 def _cell(iv: Interval | None, mean_gap: float, base: float) -> LeaderCell:
     relative = f"{100 * mean_gap / base:+.1f} %" if base else "–"
     if iv is None:
-        return LeaderCell(number(mean_gap, RANK_METRIC, True), "no interval (record unread)",
+        return LeaderCell(number(mean_gap, RANK_METRIC, True), "no interval",
                           relative, False, False, None)  # fmt: skip
     text, detail = interval_text(iv, RANK_METRIC, signed=True)
     apart = iv.low > 0 or iv.high < 0
@@ -156,12 +159,15 @@ def _answer(
     cell = cells[names.index(second)]
     if cell is None:
         return head + "."
-    verdict = "distinguishable" if cell.distinguishable else "not distinguishable at 95 %"
     if cell.interval is None:
-        verdict = "no interval"
-    tied = [c for c in cells if c and not c.leader and c.interval and not c.distinguishable]
+        return f"{head}; next {second}, {cell.text} steps ({cell.relative}), no interval."
+    verdict = "distinguishable" if cell.distinguishable else "not distinguishable at 95 %"
+    others = [c for c in cells if c and not c.leader]
+    tied = [c for c in others if c.interval and not c.distinguishable]
     rest = "; every other method distinguishable from it"
     if tied:
         rest = f"; {len(tied)} method{'s' if len(tied) != 1 else ''} not distinguishable from it"
+    elif any(c.interval is None for c in others):
+        rest = "; some without an interval"
     return (f"{head}; next {second}, {cell.text} {cell.detail} steps ({cell.relative}), "
             f"{verdict}{rest}.")  # fmt: skip
