@@ -32,7 +32,7 @@ from benchmark.leaderboard.generalisation import (
     pooled_steps,
     track_score,
 )
-from benchmark.leaderboard.text import OWN, TRANSFER, method_page, training_kind
+from benchmark.leaderboard.text import OWN, TRANSFER, method_page, track_page, training_kind
 from benchmark.scoring.scores import Scores, read_scores, score, write_scores
 
 NF = "nearest_frontier"
@@ -114,12 +114,17 @@ def runs_of(subs: Path, name: str, track: str) -> list[dict]:
     return [steps_of(f, SPECS[track].rules.t_max) for f in folders]
 
 
+T_975 = {1: 12.7062, 2: 4.3027, 3: 3.1824, 4: 2.7764}
+"""Student's t 97.5 % quantiles by degrees of freedom (any table of the t distribution)."""
+
+
 def bootstrap_difference(
     method: list[dict], reference: list[dict], seed: int, n_boot: int = 2000
 ) -> tuple[float, float]:
-    """A 95 % interval of mean(method) - mean(reference), written out apart from the package:
-    episodes resampled within each (map, condition), the same ones for both methods, and each
-    method's runs resampled on their own."""
+    """A 95 % interval of mean(method) - mean(reference), written out apart from the package as
+    docs/statistics.md states it: the per-episode difference of the two methods' run means
+    resampled within each (map, condition), each bound's distance to the mean widened in
+    quadrature by every method's run component, t(R - 1)^2 x (variance of its runs' means / R)."""
     rng = np.random.default_rng(seed)
     keys = sorted(method[0])
     strata: dict[tuple[int, str], list[int]] = {}
@@ -128,18 +133,18 @@ def bootstrap_difference(
     cells = np.array(list(strata.values()))  # strata x episodes: every stratum is as large
     a = np.array([[run[k] for k in keys] for run in method])
     b = np.array([[run[k] for k in keys] for run in reference])
+    d = a.mean(axis=0) - b.mean(axis=0)  # per episode
     drawn = rng.integers(0, cells.shape[1], size=(n_boot, *cells.shape))
     picks = np.take_along_axis(np.broadcast_to(cells, drawn.shape), drawn, axis=2)
-    picks = picks.reshape(n_boot, -1)
-    runs_a = rng.integers(0, len(a), size=(n_boot, len(a)))
-    runs_b = rng.integers(0, len(b), size=(n_boot, len(b)))
-    mean_a = a[:, picks].mean(axis=2)  # runs x resamples
-    mean_b = b[:, picks].mean(axis=2)
-    boots = np.take_along_axis(mean_a.T, runs_a, axis=1).mean(axis=1) - np.take_along_axis(
-        mean_b.T, runs_b, axis=1
-    ).mean(axis=1)
+    boots = d[picks.reshape(n_boot, -1)].mean(axis=1)
+    point = float(d.mean())
     low, high = np.quantile(boots, [0.025, 0.975])
-    return float(low), float(high)
+    runs = sum(
+        T_975[len(x) - 1] ** 2 * x.mean(axis=1).var(ddof=1) / len(x) for x in (a, b) if len(x) > 1
+    )
+    return point - float(np.sqrt(runs + (point - low) ** 2)), point + float(
+        np.sqrt(runs + (high - point) ** 2)
+    )
 
 
 def cell_html(html: str, method: str, track: str) -> str:
@@ -253,10 +258,11 @@ def test_every_list_of_the_site_names_a_learned_methods_weights(
 ) -> None:
     site, _, _ = tree
     html = (site / "index.html").read_text(encoding="utf-8")
-    # The rankings and the overview of each track, under the method's name.
+    # The overview of each track, and its rankings on the track's page, under the method's name.
     usar = html[html.index('id="usar-v1--overview"') : html.index('id="floorplan-v1--overview"')]
     assert '<span class="weights">trained on usar-v2/train</span>' in usar
-    large = html[html.index('id="large-v1--comm-80"') :]
+    page = (site / track_page("large-v1")).read_text(encoding="utf-8")
+    large = page[page.index('id="large-v1--comm-80"') :]
     large = large[: large.index("</table>")]
     assert "trained on floorplan-v2/train (transferred)" in large
     assert "trained on" not in re.search(rf'<tr data-method="{NF}".*?</tr>', large, re.S)[0]  # type: ignore[index]

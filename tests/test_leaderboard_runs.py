@@ -47,16 +47,17 @@ def runs_cells(html: str) -> dict[str, str]:
 @pytest.mark.slow  # scores and builds a site
 def test_tables_count_each_methods_runs(two_runs: tuple[Path, Scores]) -> None:
     site, _ = two_runs
-    cells = runs_cells((site / "index.html").read_text(encoding="utf-8"))
+    track = site / sorted_page("rank", "usar-v1")  # the track's page holds its rankings
+    cells = runs_cells(track.read_text(encoding="utf-8"))
     assert cells[NAME].startswith("2 runs") and "seeds 2, 10" in cells[NAME]
     assert cells["nearest_frontier"] == "1 run"
     # The table's caption counts one run's episodes, whichever method comes last.
-    assert "· 120 episodes per method" in (site / "index.html").read_text(encoding="utf-8")
+    assert "· 120 episodes per method" in track.read_text(encoding="utf-8")
     csv_file = next((site / "csv").glob("usar-v1--comm-100.csv"))
     rows = {r["method"]: r for r in csv.DictReader(csv_file.open())}
     assert rows[NAME]["runs"] == "2" and rows["random_walk"]["runs"] == "1"
     # Sorted by runs without JavaScript: the method with the most runs first.
-    by_runs = (site / sorted_page("runs")).read_text(encoding="utf-8")
+    by_runs = (site / sorted_page("runs", "usar-v1")).read_text(encoding="utf-8")
     assert next(iter(runs_cells(by_runs))) == NAME
 
 

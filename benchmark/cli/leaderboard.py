@@ -60,24 +60,16 @@ def build(
     """Build index.html, a page per track and per method, protocol.html, figures and replays."""
     from benchmark.leaderboard import LeaderboardError
     from benchmark.leaderboard import build as build_site
+    from benchmark.leaderboard.screenshot import take
 
     scores_path = scores or PACKAGE_ROOT / "leaderboard" / "scores.json"
     records_root = records or PACKAGE_ROOT / "submissions"
     out_dir = out or PACKAGE_ROOT / "leaderboard" / "site"
     try:
         with _progress() as progress:
-            index = build_site(
-                scores_path,
-                out_dir,
-                records_root,
-                replays,
-                isolated=isolated,
-                workers=workers,
-                progress=progress,
-            )
+            index = build_site(scores_path, out_dir, records_root, replays, isolated=isolated,
+                               workers=workers, progress=progress)  # fmt: skip
         if screenshot is not None:
-            from benchmark.leaderboard.screenshot import take
-
             take(index, screenshot, scores_path)
     except LeaderboardError as exc:  # the screenshot's errors are of this kind too
         err.print(styled("bold red", "error:", f" {exc}"), highlight=False, soft_wrap=True)
