@@ -187,7 +187,7 @@ def runs_note(entry: Entry) -> str:
         return f"1 run ({which}): its intervals cover the episodes' variation only, not the seed's"
     return (
         f"{runs_text(len(seeds))}, seeds {', '.join(map(str, seeds))}: every interval takes "
-        "the runs' variation in (a bootstrap over runs and episodes)"
+        "the runs' variation in (a t component over the runs beside the episodes' bootstrap)"
     )
 
 
