@@ -227,6 +227,13 @@ def test_large_v1_has_nothing_to_resample_so_no_interval_and_no_mark(
     row = next(r for r in csv.DictReader((site / GENERALISATION_CSV).open())
                if r["method"] == "learner" and r["track"] == "large-v1")  # fmt: skip
     assert row["vs_reference"] == "" and row["intervals"].startswith("zero width")
+    # Nor does the track's overview mark a difference it has no interval for, nor its leaders.
+    overview = html[html.index('id="large-v1--overview-table"') :]
+    overview = overview[: overview.index("</table>")]
+    assert "▼" not in overview and "▲" not in overview and 'class="num none' in overview
+    page = (site / track_page("large-v1")).read_text(encoding="utf-8")
+    leaders = page[page.index('id="large-v1--leader-table"') :]
+    assert "no interval" in leaders[: leaders.index("</table>")]
 
 
 @pytest.mark.slow  # scores records and builds a site

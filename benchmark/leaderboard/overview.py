@@ -27,8 +27,10 @@ OVERALL_RULE = (
     "broken by mean normalised steps, the method's mean steps over the reference's in each "
     "condition, averaged over conditions (1.00 = as many steps as the reference)."
 )
-MARKS = {"better": "▲", "worse": "▼", "same": "", "reference": ""}
-"""The mark of a cell: significantly fewer (better) or more (worse) steps than the reference."""
+MARKS = {"better": "▲", "worse": "▼", "same": "", "reference": "", "none": ""}
+"""The mark of a cell: significantly fewer (better) or more (worse) steps than the reference;
+``none`` where the interval has no width (one episode per map and one run: nothing to
+resample, as on large-v1), which is no evidence either way."""
 
 NO_RECORDS: dict[str, str] = {
     "large-v1": (
@@ -123,6 +125,8 @@ def _verdict(entry: Entry, cond_name: str, reference: str) -> str:
     if entry.name == reference:
         return "reference"
     vs = score.vs_reference if score else None
+    if vs is not None and vs.difference.low == vs.difference.high:
+        return "none"
     if vs is None or not vs.distinguishable:
         return "same"
     return "better" if vs.difference.mean < 0 else "worse"
