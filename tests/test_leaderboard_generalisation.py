@@ -231,6 +231,7 @@ def test_large_v1_has_nothing_to_resample_so_no_interval_and_no_mark(
     overview = html[html.index('id="large-v1--overview-table"') :]
     overview = overview[: overview.index("</table>")]
     assert "▼" not in overview and "▲" not in overview and 'class="num none' in overview
+    assert set(re.findall(r'<span class="letters">([a-z]+)</span>', overview)) == {"a"}
     page = (site / track_page("large-v1")).read_text(encoding="utf-8")
     leaders = page[page.index('id="large-v1--leader-table"') :]
     assert "no interval" in leaders[: leaders.index("</table>")]

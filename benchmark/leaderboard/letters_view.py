@@ -105,6 +105,10 @@ def ranking_letters(
     if all(_matches(found[n], ranking, n) for n in names):
         steps = {n: a[ranking.condition] for n, a in found.items() if a is not None}
         up = METRICS[ranking.metric][1]
+        if all(a.shape[0] == 1 and a.shape[2] == 1 for a in steps.values()):
+            # One episode per map, one run each (large-v1): every interval would have zero
+            # width, which tells no pair apart; all share a letter.
+            return Letters(compact_letters(names, set()), True)
 
         split = next(e.split for e in scores.entries
                      if e.dataset == ranking.dataset and e.name == names[0])  # fmt: skip
