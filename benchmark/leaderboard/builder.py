@@ -4,13 +4,18 @@ The site opens from disk (``file://``), needs no server and loads nothing from t
 
 - ``index.html``: first, per track (usar-v1 first), the overview of
   :mod:`benchmark.leaderboard.overview` (method x condition, significance against the reference,
-  overall rank), the claims panel (:mod:`benchmark.leaderboard.claims`) and the generalisation
-  view (:mod:`benchmark.leaderboard.generalisation`: each learned method on every test track,
-  against the reference, the track its weights trained on marked); then per dataset and
-  condition the ranking of :attr:`Scores.rankings` with its compact letters, every headline metric
-  and its interval, and the comparison figures. A click on a column header sorts the table
-  (``static/sort.js``); without JavaScript the same header is a plain link to a copy of the page
-  sorted by that column, ``index-by-<column>.html``. Every table has its CSV under ``csv/``.
+  overall rank) and its held-out tables; the aggregate over every pooled task
+  (:mod:`benchmark.leaderboard.aggregate`: performance profiles, probability of improvement), the
+  claims panel (:mod:`benchmark.leaderboard.claims`) and the generalisation view
+  (:mod:`benchmark.leaderboard.generalisation`: each learned method on every test track, against
+  the reference, the track its weights trained on marked).
+- ``track-<track>.html``: each condition's leader and every method's difference to it
+  (:mod:`benchmark.leaderboard.leader_view`), the track's overview, per condition the ranking of
+  :attr:`Scores.rankings` with its compact letters, every headline metric and its interval, the
+  comparison figures and the compute each method used (:mod:`benchmark.leaderboard.compute_view`).
+  A click on a column header sorts the table (``static/sort.js``); without JavaScript the same
+  header is a plain link to a copy of the page sorted by that column,
+  ``track-<track>-by-<column>.html``. Every table has its CSV under ``csv/``.
 - ``method-<name>.html``: a method's manifest and provenance, every metric per condition with its
   interval and paired difference to the reference, steps per map, its figures and replays, and a
   link to ``readme-<name>.html``, its submission's README (with its learning curves).
