@@ -272,6 +272,8 @@ def test_isolated_policies_that_break_the_interface_fail_their_episodes_only(
         failed_at_step_5("goal (3, -1) is outside the 20x20 map"),
         None,
     ]
+    timings = (tmp_path / "out" / "timings.jsonl").read_text().splitlines()
+    assert all("cpu_s" not in json.loads(t) for t in timings)  # spent in sandboxes: not counted
 
 
 @pytest.mark.slow

@@ -211,6 +211,7 @@ def test_a_run_records_provenance_episodes_and_timings(mover: Path, tmp_path: Pa
     timings = [json.loads(t) for t in (out / TIMINGS_FILE).read_text().splitlines()]
     assert [tuple(t["episode"]) for t in timings] == expected
     assert all(t["wall_s"] > 0 for t in timings)
+    assert all(t["cpu_s"] > 0 for t in timings)  # in process: the worker's CPU is counted
 
 
 def test_the_same_run_gives_the_same_bytes_twice_and_with_two_workers(tmp_path: Path) -> None:

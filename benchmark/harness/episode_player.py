@@ -47,9 +47,11 @@ def with_training_run(factory: PolicyFactory, training_run: int | None) -> Polic
     return lambda ctx: factory(dataclasses.replace(ctx, training_run=training_run))
 
 
-Played = tuple[str, float, bool, str]
-"""An episode's record line, wall seconds, whether it failed, and what its policies printed
-(isolated runs; empty in process, where output goes where the policy sends it)."""
+Played = tuple[str, float, float | None, bool, str]
+"""An episode's record line, wall seconds, CPU seconds (in process: this worker's, simulator and
+policy; None isolated, where the policies' CPU is spent in their sandboxes), whether it failed,
+and what its policies printed (isolated runs; empty in process, where output goes where the
+policy sends it)."""
 
 
 class EpisodePlayer:
@@ -67,14 +69,15 @@ class EpisodePlayer:
         self._timer: DecisionTimer | None = None
 
     def play(self, key: EpisodeKey) -> Played:
-        """The sealed record line of one episode, its wall time, whether it failed, and what
-        its policies printed."""
+        """The sealed record line of one episode, its wall and CPU time, whether it failed, and
+        what its policies printed."""
         spec = self.ds.episode(key)
-        began = time.perf_counter()
+        began, cpu = time.perf_counter(), time.process_time()
         result = self._run(spec)
-        wall = time.perf_counter() - began
+        wall, cpu = time.perf_counter() - began, time.process_time() - cpu
         line = record_episode(self.ds, key, result).to_line()
-        return line, wall, result.error is not None, self._printed(key)
+        in_process = not self.options.isolated
+        return line, wall, cpu if in_process else None, result.error is not None, self._printed(key)
 
     def _printed(self, key: EpisodeKey) -> str:
         if self._isolated is None:

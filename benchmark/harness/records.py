@@ -3,8 +3,9 @@
 A run folder holds ``provenance.json`` (the submission, its code digest, dataset, options,
 versions, machine, and one session per start or resume), ``episodes.jsonl`` (one line per
 episode, in the protocol's canonical order, each carrying its own checksum) and
-``timings.jsonl`` (wall time per episode). Wall times live apart so that the episodes file of a
-run is byte-identical however, wherever and in how many pieces it was produced.
+``timings.jsonl`` (wall time per episode, and CPU time in process). Times live apart so that
+the episodes file of a run is byte-identical however, wherever and in how many pieces it was
+produced.
 """
 
 from __future__ import annotations

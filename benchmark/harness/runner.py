@@ -136,11 +136,14 @@ def _record_in_order(
             for index, played in results:
                 buffer[index] = played
                 while next_to_write in buffer:
-                    line, wall, broke, printed = buffer.pop(next_to_write)
+                    line, wall, cpu, broke, printed = buffer.pop(next_to_write)
                     key = line_key(ds, todo[next_to_write])
+                    timing: dict = {"episode": key, "wall_s": round(wall, 6)}
+                    if cpu is not None:
+                        timing["cpu_s"] = round(cpu, 6)
                     # The timing reaches the OS before its episode, so a kill -9 can lose an
                     # episode (redone on resume) but never the timing of a recorded one.
-                    timings.write(json.dumps({"episode": key, "wall_s": round(wall, 6)}) + "\n")
+                    timings.write(json.dumps(timing) + "\n")
                     timings.flush()
                     episodes.write(line.encode())
                     episodes.flush()

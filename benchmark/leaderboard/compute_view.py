@@ -1,8 +1,9 @@
 """The compute each method used on a track, from its run records: wall time per episode (each
-record's ``timings.jsonl``), CPU time per episode where a record holds it (``cpu_s``; the runner
-records wall time only today, so the page says so), and the machines and workers that ran them
-(``provenance.json``). Wall times of runs made on different machines, loads or worker counts do
-not compare closely; the table names each so a reader can judge.
+record's ``timings.jsonl``), CPU time per episode where a record holds it (``cpu_s``:
+in-process records made from 2026-12-24 on; the page says "not recorded" for the rest), and the
+machines and workers that ran them (``provenance.json``). Wall times of runs made on different
+machines, loads or worker counts do not compare closely; the table names each so a reader can
+judge.
 """
 
 from __future__ import annotations
