@@ -221,7 +221,9 @@ def sector_keys(local, h, w, source, table, out):
     ``source``, into ``out`` (int64[8]; UNREACHABLE where the sector has none).
 
     Dijkstra settles cells in the order of that very key, so a sector's first settled frontier
-    cell is its answer, and the search stops once all eight have one.
+    cell is its answer, and the search stops once all eight have one. The relaxation loop is
+    written out here as in :func:`distance_field`: a shared compiled helper measured 20 to 30 %
+    slower on 100x100 maps (2026-12-24).
     """
     n = h * w
     for k in range(8):
