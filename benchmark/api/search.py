@@ -123,43 +123,17 @@ def first_move(local, h, w, r0, c0, gr, gc):
 
 
 @njit(cache=True)
-def _dijkstra_start(n, source):
-    """A search from ``source``: its costs, settled cells, heap and the heap's size."""
-    dist = np.full(n, UNREACHABLE, dtype=np.int64)
-    closed = np.zeros(n, dtype=np.bool_)
-    heap = np.empty(8 * n + 1, dtype=np.int64)
-    dist[source] = 0
-    return dist, closed, heap, _push(heap, 0, source)
-
-
-@njit(cache=True)
-def _relax(local, h, w, cell, dist, closed, heap, size):
-    """Push every known-free, unsettled 8-neighbour of the settled ``cell`` whose path through it
-    is shorter; the heap's new size."""
-    n = h * w
-    r, c = cell // w, cell % w
-    for m in range(1, 9):
-        rr, cc = r + DR[m], c + DC[m]
-        if rr < 0 or rr >= h or cc < 0 or cc >= w:
-            continue
-        nb = rr * w + cc
-        if local[nb] != 0 or closed[nb]:
-            continue
-        cost = dist[cell] + _COST[m]
-        if cost < dist[nb]:
-            dist[nb] = cost
-            size = _push(heap, size, cost * n + nb)
-    return size
-
-
-@njit(cache=True)
 def distance_field(local, h, w, source, limit_cell):
     """Dijkstra from ``source`` over known-free cells: int64 costs, UNREACHABLE where none.
 
     With ``limit_cell`` >= 0 the search stops once that cell is settled (the rest stays partial).
     """
     n = h * w
-    dist, closed, heap, size = _dijkstra_start(n, source)
+    dist = np.full(n, UNREACHABLE, dtype=np.int64)
+    closed = np.zeros(n, dtype=np.bool_)
+    heap = np.empty(8 * n + 1, dtype=np.int64)
+    dist[source] = 0
+    size = _push(heap, 0, source)
     while size > 0:
         key, size = _pop(heap, size)
         cell = key % n
@@ -168,7 +142,18 @@ def distance_field(local, h, w, source, limit_cell):
         closed[cell] = True
         if cell == limit_cell:
             break
-        size = _relax(local, h, w, cell, dist, closed, heap, size)
+        r, c = cell // w, cell % w
+        for m in range(1, 9):
+            rr, cc = r + DR[m], c + DC[m]
+            if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                continue
+            nb = rr * w + cc
+            if local[nb] != 0 or closed[nb]:
+                continue
+            cost = dist[cell] + _COST[m]
+            if cost < dist[nb]:
+                dist[nb] = cost
+                size = _push(heap, size, cost * n + nb)
     return dist
 
 
@@ -201,7 +186,11 @@ def nearest_frontier(local, h, w, source):
     costs by cell.
     """
     n = h * w
-    dist, closed, heap, size = _dijkstra_start(n, source)
+    dist = np.full(n, UNREACHABLE, dtype=np.int64)
+    closed = np.zeros(n, dtype=np.bool_)
+    heap = np.empty(8 * n + 1, dtype=np.int64)
+    dist[source] = 0
+    size = _push(heap, 0, source)
     while size > 0:
         key, size = _pop(heap, size)
         cell = key % n
@@ -210,7 +199,18 @@ def nearest_frontier(local, h, w, source):
         closed[cell] = True
         if is_frontier(local, h, w, cell):
             return cell
-        size = _relax(local, h, w, cell, dist, closed, heap, size)
+        r, c = cell // w, cell % w
+        for m in range(1, 9):
+            rr, cc = r + DR[m], c + DC[m]
+            if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                continue
+            nb = rr * w + cc
+            if local[nb] != 0 or closed[nb]:
+                continue
+            cost = dist[cell] + _COST[m]
+            if cost < dist[nb]:
+                dist[nb] = cost
+                size = _push(heap, size, cost * n + nb)
     return -1
 
 
@@ -230,19 +230,34 @@ def sector_keys(local, h, w, source, table, out):
         out[k] = UNREACHABLE
     found = 0
     r0, c0 = source // w, source % w
-    dist, closed, heap, size = _dijkstra_start(n, source)
+    dist = np.full(n, UNREACHABLE, dtype=np.int64)
+    closed = np.zeros(n, dtype=np.bool_)
+    heap = np.empty(8 * n + 1, dtype=np.int64)
+    dist[source] = 0
+    size = _push(heap, 0, source)
     while size > 0 and found < 8:
         key, size = _pop(heap, size)
         cell = key % n
         if closed[cell]:
             continue
         closed[cell] = True
+        r, c = cell // w, cell % w
         if cell != source and is_frontier(local, h, w, cell):
-            k = table[cell // w - r0 + h - 1, cell % w - c0 + w - 1]
+            k = table[r - r0 + h - 1, c - c0 + w - 1]
             if out[k] == UNREACHABLE:
                 out[k] = key
                 found += 1
-        size = _relax(local, h, w, cell, dist, closed, heap, size)
+        for m in range(1, 9):
+            rr, cc = r + DR[m], c + DC[m]
+            if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                continue
+            nb = rr * w + cc
+            if local[nb] != 0 or closed[nb]:
+                continue
+            cost = dist[cell] + _COST[m]
+            if cost < dist[nb]:
+                dist[nb] = cost
+                size = _push(heap, size, cost * n + nb)
     return out
 
 
