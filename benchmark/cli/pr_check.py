@@ -105,9 +105,8 @@ def record_protocols(folder: Path) -> list[tuple[bool, str]]:
     take it as a full-protocol record made under the protocol's limits (read from its
     provenance; a record that cannot be read is the replay's to report)."""
     from benchmark.harness.records import PROVENANCE_FILE, RecordError
-    from benchmark.harness.run_plan import default_options
     from benchmark.harness.verify import inspect_record
-    from benchmark.scoring.trust import PROTOCOL_LIMITS, limit_problems
+    from benchmark.scoring.trust import is_full_protocol, limit_problems
 
     found: list[tuple[bool, str]] = []
     for run in sorted(p.parent for p in folder.glob(f"runs/*/{PROVENANCE_FILE}")):
@@ -115,13 +114,8 @@ def record_protocols(folder: Path) -> list[tuple[bool, str]]:
             check = inspect_record(run)
         except (RecordError, OSError, ValueError):
             continue
-        recorded = check.provenance.options
-        full = default_options(check.dataset, recorded.split)
-        # As `score` compares them: the limits are limit_problems', each training run is whole.
-        same = {name: getattr(full, name) for name in (*PROTOCOL_LIMITS, "training_run")}
-        asked = recorded.model_copy(update={"isolated": False, **same})
-        problems = limit_problems(check)
-        if asked != full:
+        problems = limit_problems(check)  # as `score` judges it
+        if not is_full_protocol(check):
             problems.append(
                 f"{run / PROVENANCE_FILE}: not the full protocol (a subset of conditions, starts, "
                 "replicates, maps or a --limit); run it again without them"

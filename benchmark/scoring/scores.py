@@ -22,7 +22,6 @@ from pydantic import ValidationError
 
 from benchmark.dataset import DatasetError
 from benchmark.harness.records import EPISODES_FILE, PROVENANCE_FILE, EpisodeLine, RecordError
-from benchmark.harness.runner import default_options
 from benchmark.harness.verify import RecordCheck, inspect_record
 from benchmark.scoring.coverage_curves import COVERAGE_POINTS as COVERAGE_POINTS
 from benchmark.scoring.coverage_curves import coverage_curve
@@ -43,8 +42,8 @@ from benchmark.scoring.score_models import (
 from benchmark.scoring.seeds import rank_runs, runs_iqm_ci, runs_mean_ci, runs_paired
 from benchmark.scoring.stats import Estimate, Fresh
 from benchmark.scoring.trust import (
-    PROTOCOL_LIMITS,
     Digests,
+    is_full_protocol,
     missing_provenance,
     record_problems,
 )
@@ -147,16 +146,7 @@ def _run_arrays(check: RecordCheck) -> dict[str, dict[str, np.ndarray]]:
 
 def _refusals(check: RecordCheck) -> list[str]:
     reasons = list(check.problems)
-    full = default_options(check.dataset, check.provenance.options.split)
-    asked = check.provenance.options.model_copy(
-        update={
-            "isolated": False,
-            # Not a subset: limits that differ are trust.limit_problems', each named.
-            **{name: getattr(full, name) for name in PROTOCOL_LIMITS},
-            "training_run": None,  # each run plays the full protocol
-        }
-    )
-    if asked != full:
+    if not is_full_protocol(check):
         reasons.append("not the full protocol (a subset of conditions, starts, replicates or maps)")
     return reasons
 

@@ -89,6 +89,16 @@ def limit_problems(check: RecordCheck) -> list[str]:
     ]
 
 
+def is_full_protocol(check: RecordCheck) -> bool:
+    """Whether a record asked its split's full protocol: every condition, start, replicate and
+    map, no ``--limit``. Isolation, the limits (:func:`limit_problems` reports those, each
+    named) and the training run (each run plays the full protocol) are not compared."""
+    recorded = check.provenance.options
+    full = default_options(check.dataset, recorded.split)
+    same = {name: getattr(full, name) for name in (*PROTOCOL_LIMITS, "training_run")}
+    return recorded.model_copy(update={"isolated": False, **same}) == full
+
+
 def _name_problems(check: RecordCheck) -> list[str]:
     sub = check.provenance.submission
     where = check.folder / PROVENANCE_FILE
