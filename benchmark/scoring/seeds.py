@@ -51,6 +51,7 @@ from benchmark.scoring.stats import (
     Paired,
     mean_ci,
     paired,
+    percentile_interval,
     stratified_picks,
 )
 from benchmark.scoring.student_t import t_quantile
@@ -144,9 +145,8 @@ def runs_iqm_ci(
         drawn = flat[:, picks[start:stop]]  # runs x resamples x episodes
         boots[start:stop] = iqm(drawn.transpose(1, 0, 2).reshape(stop - start, -1), axis=1)
     point = float(iqm(a))
-    low, high = np.quantile(boots, [alpha / 2, 1 - alpha / 2])
     per_run = [float(iqm(run)) for run in a] if n_runs > 1 else []
-    return combined(point, Estimate(point, float(low), float(high)), [run_component(per_run)],
+    return combined(point, percentile_interval(point, boots, alpha), [run_component(per_run)],
                     alpha)  # fmt: skip
 
 
