@@ -137,14 +137,16 @@ class RobotSandbox:
         step: int,
         deadline: float | None = None,
     ) -> dict:
-        """Send ``request`` (None: just read) to the episode's process and read its answer, due
-        ``timeout`` seconds from now or by ``deadline`` (that of an earlier :meth:`post`)."""
+        """Send ``request`` (:meth:`post`) to the episode's process and read its answer, due
+        ``timeout`` seconds from now; or, with no request, read the answer to what was sent
+        before, due by ``deadline`` (that of an earlier :meth:`post` or :meth:`start`)."""
         assert self.episode is not None
-        deadline = time.monotonic() + timeout if deadline is None else deadline
+        if request is not None:
+            deadline = self.post(request, timeout, robot, step)
+        elif deadline is None:
+            deadline = time.monotonic() + timeout
         doing = "" if step or request is not None else " building the policy"
         try:
-            if request is not None:
-                channel.send(self.episode, request, deadline)
             reply = channel.receive(self.episode, deadline)
         except ChannelError as exc:
             raise self._failed(exc, robot, step, doing, timeout) from None
