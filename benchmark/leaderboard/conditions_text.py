@@ -27,8 +27,11 @@ def _pct(p: float) -> str:
     return f"{100 * p:g} %"
 
 
-def describe(name: str, p_comm: float, p_scan: float, p_act: float) -> ConditionWords:
-    """The words of a condition with these failure probabilities."""
+def describe(
+    name: str, p_comm: float, p_scan: float, p_act: float, radio_down_steps: int
+) -> ConditionWords:
+    """The words of a condition with these failure probabilities, under rules whose failed
+    exchange silences both radios for ``radio_down_steps``."""
     if p_comm == p_scan == p_act == 0:
         every = "no failures at all: every scan, move and exchange succeeds"
         return ConditionWords(name, "no failures", every)
@@ -46,21 +49,25 @@ def describe(name: str, p_comm: float, p_scan: float, p_act: float) -> Condition
         comm = "no message ever arrives (every exchange attempt fails)"
     else:
         comm = (f"{_pct(success)} of exchange attempts succeed (a failure silences both "
-                "radios for 7 steps)")  # fmt: skip
+                f"radios for {radio_down_steps} steps)")  # fmt: skip
     others = f"{_pct(max(p_scan, p_act))} fail" if p_scan or p_act else "no other failures"
     short = f"{_pct(success)} comm., {others}"
     return ConditionWords(name, short, f"{parts[0]}, {comm}")
 
 
 @cache
-def _conditions(dataset: str) -> dict[str, tuple[float, float, float]]:
+def _conditions(dataset: str) -> dict[str, tuple[float, float, float, int]]:
+    """Each condition's failure probabilities and the rules' radio silence after a failure."""
     if dataset in SPECS:
-        return {c.name: (c.p_comm, c.p_scan, c.p_act) for c in SPECS[dataset].conditions}
+        spec = SPECS[dataset]
+        down = spec.rules.to_rules().radio_down_steps
+        return {c.name: (c.p_comm, c.p_scan, c.p_act, down) for c in spec.conditions}
     try:
-        conds = load_dataset(dataset).conditions
+        ds = load_dataset(dataset)
     except DatasetError:
         return {}
-    return {c.name: (c.p_comm, c.p_scan, c.p_act) for c in conds}
+    down = ds.rules.radio_down_steps
+    return {c.name: (c.p_comm, c.p_scan, c.p_act, down) for c in ds.conditions}
 
 
 def condition_words(dataset: str, name: str, p_comm: float | None = None) -> ConditionWords:
