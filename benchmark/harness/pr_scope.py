@@ -82,23 +82,26 @@ class Scope:
     """One line per refused path: the path, then why."""
 
 
-def changes(base: str, repo: Path = PACKAGE_ROOT) -> list[Change]:
-    """Every path changed between the merge base of ``base`` and ``HEAD``, with its status (a
-    rename is a deletion and an addition)."""
-    diff = ["git", "-C", str(repo), "diff", "--name-status", "--no-renames", "-z"]
+def git(repo: Path, *args: str, shown: str | None = None) -> bytes:
+    """What ``git -C repo ARGS`` prints; a :class:`PRCheckError` naming ``shown`` (default: the
+    first two arguments) and git's message when it fails or git is missing."""
     try:
-        done = subprocess.run(
-            [*diff, f"{base}...HEAD"],
-            capture_output=True,
-            check=False,
-        )
+        done = subprocess.run(["git", "-C", str(repo), *args], capture_output=True, check=False)
     except FileNotFoundError:
         raise PRCheckError("git is not installed") from None
     if done.returncode != 0:
         message = done.stderr.decode(errors="replace").strip()
-        raise PRCheckError(f"git diff {base}...HEAD in {repo} failed: {message}")
+        raise PRCheckError(f"git {shown or ' '.join(args[:2])} in {repo} failed: {message}")
+    return done.stdout
+
+
+def changes(base: str, repo: Path = PACKAGE_ROOT) -> list[Change]:
+    """Every path changed between the merge base of ``base`` and ``HEAD``, with its status (a
+    rename is a deletion and an addition)."""
+    out = git(repo, "diff", "--name-status", "--no-renames", "-z", f"{base}...HEAD",
+              shown=f"diff {base}...HEAD")  # fmt: skip
     # -z --name-status: a status letter, then its path, each ended by NUL.
-    fields = done.stdout.decode().split("\0")[:-1]
+    fields = out.decode().split("\0")[:-1]
     return [Change(path, status[0]) for status, path in zip(fields[::2], fields[1::2], strict=True)]
 
 

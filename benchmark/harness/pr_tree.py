@@ -12,10 +12,9 @@ check refuses to run while there is any. In the workflow's clean checkout there 
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
-from benchmark.harness.pr_scope import PRCheckError, is_cache, submission_folder
+from benchmark.harness.pr_scope import git, is_cache, submission_folder
 from benchmark.harness.submission import RECORDS_FOLDER, SubmissionError, digest_files
 
 _STATUS = {
@@ -30,21 +29,10 @@ _STATUS = {
 }
 
 
-def _git(repo: Path, *args: str) -> bytes:
-    try:
-        done = subprocess.run(["git", "-C", str(repo), *args], capture_output=True, check=False)
-    except FileNotFoundError:
-        raise PRCheckError("git is not installed") from None
-    if done.returncode != 0:
-        message = done.stderr.decode(errors="replace").strip()
-        raise PRCheckError(f"git {' '.join(args[:2])} in {repo} failed: {message}")
-    return done.stdout
-
-
 def uncommitted(repo: Path) -> list[tuple[str, str]]:
     """(path, what git says of it) for every path where the working tree or the index differs
     from ``HEAD``, files git does not track included (ignored ones left out)."""
-    out = _git(repo, "status", "--porcelain=v1", "-z", "--untracked-files=all", "--no-renames")
+    out = git(repo, "status", "--porcelain=v1", "-z", "--untracked-files=all", "--no-renames")
     entries = out.decode(errors="surrogateescape").split("\0")[:-1]
     found = []
     for entry in entries:
@@ -58,7 +46,7 @@ def ignored_but_read(repo: Path, folder: Path) -> list[str]:
     """Paths of ``folder`` (relative to ``repo``) that git ignores although the check reads
     them: a file the code digest covers, or a file of a run record. Caches are ignored rightly
     (the check neither digests nor mounts them)."""
-    out = _git(repo, "ls-files", "-z", "--others", "--ignored", "--exclude-standard", "--",
+    out = git(repo, "ls-files", "-z", "--others", "--ignored", "--exclude-standard", "--",
                folder.as_posix())  # fmt: skip
     ignored = set(out.decode(errors="surrogateescape").split("\0")[:-1])
     if not ignored:
